@@ -112,9 +112,17 @@ pub fn smooth(
     let need = opts.margin * (1.0 + 1e-9);
     let mut clearance: Vec<f64> = (0..triangles.len())
         .into_par_iter()
-        .map(|t| clearance_bound(index, &corners(positions, t), need, cap).unwrap_or(0.0))
+        .map(|t| {
+            index
+                .clearance(&corners(positions, t), need, cap)
+                .unwrap_or(0.0)
+        })
         .collect();
     let mut pending = clearance.clone();
+    // Round stamps: which faces changed in a round, and which of them meet another face.
+    let mut in_round = vec![u32::MAX; triangles.len()];
+    let mut bad_round = vec![u32::MAX; triangles.len()];
+    let mut rounds_total = 0u32;
     for _ in 0..opts.iterations {
         let old: Vec<DVec3> = positions.to_vec();
         let step: Vec<DVec3> = (0..nv)
@@ -154,37 +162,53 @@ pub fn smooth(
             dirty_faces.sort_unstable();
             dirty_faces.dedup();
             cage_bvh.refit(&boxes_of(&new));
-            let results: Vec<(u32, Result<f64, Option<u32>>)> = dirty_faces
+            let stamp = rounds_total;
+            rounds_total += 1;
+            for &t in &dirty_faces {
+                in_round[t as usize] = stamp;
+            }
+            let ctx = FaceCheck {
+                old: &old,
+                new: &new,
+                tris: triangles,
+                cage_bvh: &cage_bvh,
+                index,
+                margin: opts.margin,
+                cap,
+            };
+            // Pairs first, each once: a pair of two changed faces is tested by the one with
+            // the smaller index. Every pair with a changed face is tested whatever else fails,
+            // so after the last round every pair has been seen at its final positions.
+            let meets: Vec<[u32; 2]> = dirty_faces
                 .par_iter()
-                .map(|&t| {
-                    let ctx = FaceCheck {
-                        old: &old,
-                        new: &new,
-                        tris: triangles,
-                        cage_bvh: &cage_bvh,
-                        index,
-                        margin: opts.margin,
-                        cap,
-                    };
-                    (t, ctx.face_ok(t as usize, clearance[t as usize]))
-                })
+                .flat_map_iter(|&t| ctx.pairs_meeting(t, |u| in_round[u as usize] == stamp))
                 .collect();
-            let mut failed: Vec<(u32, Option<u32>)> = Vec::new();
+            for &[t, u] in &meets {
+                for f in [t, u] {
+                    bad_round[f as usize] = stamp;
+                    // Valid at the old position, where a face without a moving corner stays.
+                    pending[f as usize] = clearance[f as usize];
+                }
+            }
+            let results: Vec<(u32, Result<f64, ()>)> = dirty_faces
+                .par_iter()
+                .filter(|&&t| bad_round[t as usize] != stamp)
+                .map(|&t| (t, ctx.face_ok(t as usize, clearance[t as usize])))
+                .collect();
+            let mut failed: Vec<u32> = Vec::new();
             for (t, r) in results {
                 match r {
                     Ok(c) => pending[t as usize] = c,
-                    Err(other) => failed.push((t, other)),
+                    Err(()) => {
+                        pending[t as usize] = clearance[t as usize];
+                        failed.push(t);
+                    }
                 }
             }
             let mut blame: Vec<u32> = failed
                 .iter()
-                .flat_map(|&(t, other)| {
-                    let mut v = triangles[t as usize].to_vec();
-                    if let Some(o) = other {
-                        v.extend_from_slice(&triangles[o as usize]);
-                    }
-                    v
-                })
+                .chain(meets.iter().flatten())
+                .flat_map(|&t| triangles[t as usize])
                 .filter(|&v| moving[v as usize])
                 .collect();
             blame.sort_unstable();
@@ -259,14 +283,6 @@ fn cot(u: DVec3, w: DVec3) -> f64 {
     }
 }
 
-/// A lower bound of the distance from `t` to the mesh, at least `need`, or `None` when `t`
-/// comes closer than `need`. Tries a generous bound first, then tighter ones: each test stops at
-/// the first mesh face that is too close, so asking is cheaper than measuring.
-fn clearance_bound(index: &MeshIndex, t: &Tri, need: f64, cap: f64) -> Option<f64> {
-    let d = index.triangle_distance_capped(t, need + cap);
-    (d >= need).then_some(d)
-}
-
 /// What a face check reads.
 struct FaceCheck<'a> {
     old: &'a [DVec3],
@@ -279,10 +295,10 @@ struct FaceCheck<'a> {
 }
 
 impl FaceCheck<'_> {
-    /// Whether face `t` at its new position is safe, given a lower bound `clearance` of its
-    /// distance to the mesh at its old position. On success, a lower bound at the new
-    /// position; on failure, the other cage face it meets, if that is why.
-    fn face_ok(&self, t: usize, clearance: f64) -> Result<f64, Option<u32>> {
+    /// Whether face `t` at its new position is safe apart from the other cage faces, given a
+    /// lower bound `clearance` of its distance to the mesh at its old position. On success, a
+    /// lower bound at the new position.
+    fn face_ok(&self, t: usize, clearance: f64) -> Result<f64, ()> {
         let f = self.tris[t];
         let a: Tri = f.map(|i| self.new[i as usize]);
         let a0: Tri = f.map(|i| self.old[i as usize]);
@@ -298,36 +314,42 @@ impl FaceCheck<'_> {
         // Not flipped, and no sliver: the area must stay above a tiny fraction of the longest
         // edge squared (an angle of about 1e-4 radians).
         if n.dot(n0) <= 0.0 || n.length() <= 1e-4 * longest {
-            return Err(None);
+            return Err(());
         }
         let swept = tri_aabb(&a).union(tri_aabb(&a0));
         if self.index.box_holds_representative(&swept) {
-            return Err(None);
+            return Err(());
         }
         // Every point of the face moved by at most the largest corner move.
         let moved = (0..3).map(|i| a[i].distance(a0[i])).fold(0.0, f64::max);
         // The small factor keeps the accepted gap strictly above the margin whatever the
         // rounding of the distance sums: the final check then agrees.
         let need = self.margin * (1.0 + 1e-9);
-        let mut bound = clearance - moved;
-        if bound < need {
-            bound = clearance_bound(self.index, &a, need, self.cap).ok_or(None)?;
+        let bound = clearance - moved;
+        if bound >= need {
+            return Ok(bound);
         }
-        let mut hit = None;
-        self.cage_bvh.visit_overlapping(&tri_aabb(&a), |u| {
-            if u as usize == t {
+        self.index.clearance(&a, need, self.cap).ok_or(())
+    }
+
+    /// The pairs `[t, u]` of face `t` with the cage faces it meets at the new positions,
+    /// leaving out the faces `u < t` for which `changed(u)` holds (they test the pair).
+    fn pairs_meeting(&self, t: u32, changed: impl Fn(u32) -> bool) -> Vec<[u32; 2]> {
+        let f = self.tris[t as usize];
+        let a: Tri = f.map(|i| self.new[i as usize]);
+        let ba = tri_aabb(&a);
+        let mut hits = Vec::new();
+        self.cage_bvh.visit_overlapping(&ba, |u| {
+            if u == t || (u < t && changed(u)) {
                 return true;
             }
-            let b: Tri = self.tris[u as usize].map(|i| self.new[i as usize]);
-            if faces_meet_with(f, &a, self.tris[u as usize], &b) {
-                hit = Some(u);
-                return false;
+            let g = self.tris[u as usize];
+            let b: Tri = g.map(|i| self.new[i as usize]);
+            if tri_aabb(&b).overlaps(&ba) && faces_meet_with(f, &a, g, &b) {
+                hits.push([t, u]);
             }
             true
         });
-        match hit {
-            Some(u) => Err(Some(u)),
-            None => Ok(bound),
-        }
+        hits
     }
 }

@@ -125,3 +125,73 @@ fn an_inward_cage_is_caught() {
     let r = check(&mesh, &cage, &CheckOptions::default());
     assert!(!r.valid && !r.cage.outward && r.cage.oriented);
 }
+
+/// A small deterministic generator (splitmix64), so the query set is the same everywhere.
+struct Mix(u64);
+impl Mix {
+    fn unit(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn vec(&mut self) -> glam::DVec3 {
+        glam::DVec3::new(self.unit(), self.unit(), self.unit()) * 2.0 - 1.0
+    }
+}
+
+/// The smoothing's clearance query against the distance to every mesh face, one by one: it
+/// refuses exactly the triangles that come closer than `need`, and otherwise returns a bound
+/// between `need` and the true distance that is not uselessly low.
+fn clearance_agrees_with_brute_force(mesh: &cagegen::TriMesh, queries: usize) {
+    use cagegen::check::predicates::tri_tri_distance;
+    let index = cagegen::check::MeshIndex::new(mesh);
+    let b = mesh.bounds();
+    let diag = (b.max - b.min).length();
+    let mut rng = Mix(7);
+    let (mut refused, mut ratios) = (0, Vec::new());
+    for _ in 0..queries {
+        let v = mesh.pos((rng.unit() * mesh.positions.len() as f64) as u32);
+        let c = v + rng.vec() * (0.05 * diag * rng.unit());
+        let size = diag * (0.002 + 0.05 * rng.unit());
+        let t = [
+            c + rng.vec() * size,
+            c + rng.vec() * size,
+            c + rng.vec() * size,
+        ];
+        let need = diag * (1e-4 + 1e-2 * rng.unit());
+        let cap = 0.02 * diag;
+        let brute = (0..mesh.triangles.len())
+            .map(|f| tri_tri_distance(&t, &mesh.tri(f)))
+            .fold(f64::INFINITY, f64::min);
+        match index.clearance(&t, need, cap) {
+            None => {
+                assert!(brute < need, "refused at distance {brute} >= {need}");
+                refused += 1;
+            }
+            Some(l) => {
+                assert!(brute >= need, "accepted at distance {brute} < {need}");
+                let top = brute.min(need + cap);
+                assert!(
+                    l >= need && l <= top * (1.0 + 1e-12),
+                    "{need} <= {l} <= {top}"
+                );
+                ratios.push(l / top);
+            }
+        }
+    }
+    assert!(refused > 0 && !ratios.is_empty(), "{refused} refused");
+    ratios.sort_by(f64::total_cmp);
+    let median = ratios[ratios.len() / 2];
+    println!("{refused} refused, median bound / distance {median:.3}");
+    assert!(median > 0.3, "median bound / distance {median}");
+}
+
+#[test]
+fn clearance_query_agrees_with_brute_force() {
+    clearance_agrees_with_brute_force(&icosphere(4, 1.0, [0.0; 3]), 400);
+    let Some(dir) = shared_meshes() else { return };
+    let fandisk = cagegen::io::read_mesh(&dir.join("fandisk.obj")).unwrap();
+    clearance_agrees_with_brute_force(&fandisk, 300);
+}

@@ -139,6 +139,92 @@ impl MeshIndex {
             .map_or(cap, |(_, d2)| d2.sqrt())
     }
 
+    /// A lower bound of the distance from triangle `t` to the mesh, when that distance is at
+    /// least `need`; `None` when some mesh face comes closer than `need`. The bound is at most
+    /// `need + cap`, and it is loose by design: a subtree whose box is far from `t` compared
+    /// with its own size gives its box distance without being opened (the opening test of
+    /// Barnes and Hut), and a mesh face gives the distance of its box or of its corners to the
+    /// plane of `t` unless those come within `need`. Only faces that come that close get the
+    /// exact distance, so a query costs about the logarithm of `cap / need` times the mesh
+    /// faces in view instead of every face within `cap`. What is proved is the same: `None`
+    /// only on an exact distance below `need`, otherwise every mesh face at least the bound away.
+    pub fn clearance(&self, t: &Tri, need: f64, cap: f64) -> Option<f64> {
+        /// A subtree is summarised by its box distance when its diagonal is at most this
+        /// fraction of that distance: the bound then loses at most about a third.
+        const OPEN: f64 = 0.5;
+        if self.bvh.is_empty() {
+            return Some(need + cap);
+        }
+        let b = tri_aabb(t);
+        let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+        let off = n.dot(t[0]);
+        let nabs = n.abs();
+        // Distance from a box to the plane of `t` and the box-box distance both bound the
+        // distance from `t` to anything in the box from below.
+        let lower = |bx: &Aabb| -> f64 {
+            let c = n.dot(bx.center()) - off;
+            let r = nabs.dot((bx.max - bx.min) * 0.5);
+            let g = c.abs() - r;
+            box_box_distance2(&b, bx).sqrt().max(g)
+        };
+        let mut bound = need + cap;
+        let mut stack = [(0usize, 0.0f64); 64];
+        let mut top = 1;
+        stack[0] = (0, lower(self.bvh.node_box(0)));
+        while top > 0 {
+            top -= 1;
+            let (k, lb) = stack[top];
+            if lb >= bound {
+                continue;
+            }
+            let bx = self.bvh.node_box(k);
+            if lb >= need && (bx.max - bx.min).length() <= OPEN * lb {
+                bound = lb;
+                continue;
+            }
+            if self.bvh.is_leaf(k) {
+                for &i in self.bvh.leaf_items(k) {
+                    let m = &self.tris[i as usize];
+                    let mb = tri_aabb(m);
+                    // The corners' distances to the plane of `t`, when all on one side.
+                    let (d0, d1, d2) = (n.dot(m[0]) - off, n.dot(m[1]) - off, n.dot(m[2]) - off);
+                    let side = if d0 > 0.0 && d1 > 0.0 && d2 > 0.0 {
+                        d0.min(d1).min(d2)
+                    } else if d0 < 0.0 && d1 < 0.0 && d2 < 0.0 {
+                        (-d0).min(-d1).min(-d2)
+                    } else {
+                        0.0
+                    };
+                    let lm = box_box_distance2(&b, &mb).sqrt().max(side);
+                    if lm >= bound {
+                        continue;
+                    }
+                    if lm >= need {
+                        bound = lm;
+                        continue;
+                    }
+                    let d = tri_tri_distance(t, m);
+                    if d < need {
+                        return None;
+                    }
+                    bound = bound.min(d);
+                }
+            } else {
+                let (a, c) = (2 * k + 1, 2 * k + 2);
+                let (la, lc) = (lower(self.bvh.node_box(a)), lower(self.bvh.node_box(c)));
+                let (near, far) = if la <= lc {
+                    ((a, la), (c, lc))
+                } else {
+                    ((c, lc), (a, la))
+                };
+                stack[top] = far;
+                stack[top + 1] = near;
+                top += 2;
+            }
+        }
+        Some(bound)
+    }
+
     /// Whether the closed box holds a representative point.
     pub fn box_holds_representative(&self, b: &Aabb) -> bool {
         !self
