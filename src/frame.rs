@@ -8,6 +8,7 @@
 
 use crate::mesh::TriMesh;
 use glam::{DMat3, DVec3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// How the grid is oriented.
@@ -61,23 +62,40 @@ impl Frame {
     }
 }
 
+/// Triangles per partial sum of the moments.
+const CHUNK: usize = 8192;
+
 /// The frame of `mesh`. Fails only when no face has positive area (`None`).
 pub fn frame(mesh: &TriMesh, kind: FrameKind) -> Option<Frame> {
-    let (mut area, mut first) = (0.0, DVec3::ZERO);
-    let mut second = DMat3::ZERO;
     // Moments about a point near the mesh keep the sums well conditioned far from the origin.
     let c0 = mesh.bounds().center();
-    for t in 0..mesh.triangles.len() {
-        let [a, b, c] = mesh.tri(t).map(|p| p - c0);
-        let ar = 0.5 * (b - a).cross(c - a).length();
-        if ar.is_nan() || ar <= 0.0 || !ar.is_finite() {
-            continue;
-        }
-        let s = a + b + c;
-        area += ar;
-        first += ar * s / 3.0;
-        // Exact second moment of a triangle: A/12 (sum v v^T + s s^T).
-        second += (outer(a) + outer(b) + outer(c) + outer(s)) * (ar / 12.0);
+    // Sums over fixed chunks, added in chunk order: the same result on any number of threads.
+    let partial: Vec<(f64, DVec3, DMat3)> = mesh
+        .triangles
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(k, chunk)| {
+            let (mut area, mut first, mut second) = (0.0, DVec3::ZERO, DMat3::ZERO);
+            for t in k * CHUNK..k * CHUNK + chunk.len() {
+                let [a, b, c] = mesh.tri(t).map(|p| p - c0);
+                let ar = 0.5 * (b - a).cross(c - a).length();
+                if ar.is_nan() || ar <= 0.0 || !ar.is_finite() {
+                    continue;
+                }
+                let s = a + b + c;
+                area += ar;
+                first += ar * s / 3.0;
+                // Exact second moment of a triangle: A/12 (sum v v^T + s s^T).
+                second += (outer(a) + outer(b) + outer(c) + outer(s)) * (ar / 12.0);
+            }
+            (area, first, second)
+        })
+        .collect();
+    let (mut area, mut first, mut second) = (0.0, DVec3::ZERO, DMat3::ZERO);
+    for (a, f, s) in partial {
+        area += a;
+        first += f;
+        second += s;
     }
     if area.is_nan() || area <= 0.0 {
         return None;
@@ -97,14 +115,22 @@ pub fn frame(mesh: &TriMesh, kind: FrameKind) -> Option<Frame> {
         min: [0.0; 3],
         max: [0.0; 3],
     };
-    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-    for t in &mesh.triangles {
-        for &i in t {
-            let q = f.to_local(mesh.pos(i));
-            lo = lo.min(q);
-            hi = hi.max(q);
-        }
-    }
+    let (lo, hi) = mesh
+        .triangles
+        .par_iter()
+        .fold(
+            || (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), t| {
+                t.iter().fold((lo, hi), |(lo, hi), &i| {
+                    let q = f.to_local(mesh.pos(i));
+                    (lo.min(q), hi.max(q))
+                })
+            },
+        )
+        .reduce(
+            || (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |a, b| (a.0.min(b.0), a.1.max(b.1)),
+        );
     // Longest extent first, keeping the frame right-handed.
     let ext = hi - lo;
     let mut order = [0usize, 1, 2];

@@ -64,13 +64,18 @@ impl TriMesh {
 
     /// Bounding box of the vertices that faces use.
     pub fn bounds(&self) -> crate::check::bvh::Aabb {
-        let mut b = crate::check::bvh::Aabb::EMPTY;
-        for t in &self.triangles {
-            for &i in t {
-                b = b.grow(DVec3::from(self.positions[i as usize]));
-            }
-        }
-        b
+        use crate::check::bvh::Aabb;
+        use rayon::prelude::*;
+        self.triangles
+            .par_iter()
+            .fold(
+                || Aabb::EMPTY,
+                |b, t| {
+                    t.iter()
+                        .fold(b, |b, &i| b.grow(DVec3::from(self.positions[i as usize])))
+                },
+            )
+            .reduce(|| Aabb::EMPTY, Aabb::union)
     }
 
     /// A point near the mesh, used to keep volume sums well conditioned.
@@ -264,7 +269,11 @@ pub struct MeshFacts {
 /// Computes [`MeshFacts`] in time linear in the mesh size.
 pub fn facts(mesh: &TriMesh) -> MeshFacts {
     let nv = mesh.positions.len();
-    let (ncomp, face_comp) = face_components(mesh);
+    // Three independent linear passes.
+    let ((ncomp, face_comp), (es, fans)) = rayon::join(
+        || face_components(mesh),
+        || rayon::join(|| edges(mesh), || vertex_fans(mesh)),
+    );
     let mut comp_of_vertex = vec![u32::MAX; nv];
     for (t, &c) in mesh.triangles.iter().zip(&face_comp) {
         for &i in t {
@@ -297,7 +306,6 @@ pub fn facts(mesh: &TriMesh) -> MeshFacts {
             per[c as usize].vertices += 1;
         }
     }
-    let es = edges(mesh);
     let mut boundary = DisjointSets::new(nv);
     let mut on_boundary = vec![false; nv];
     for e in &es {
@@ -323,7 +331,7 @@ pub fn facts(mesh: &TriMesh) -> MeshFacts {
             per[comp_of_vertex[v] as usize].boundary_loops += 1;
         }
     }
-    for (v, fans) in vertex_fans(mesh).into_iter().enumerate() {
+    for (v, fans) in fans.into_iter().enumerate() {
         if fans > 1 {
             per[comp_of_vertex[v] as usize].nonmanifold_vertices += 1;
         }
@@ -359,46 +367,51 @@ pub fn facts(mesh: &TriMesh) -> MeshFacts {
 /// For every vertex, the number of fans its faces form (faces around a vertex are in one fan
 /// when they are linked through edges at that vertex); 0 for unused vertices.
 pub fn vertex_fans(mesh: &TriMesh) -> Vec<u32> {
+    use rayon::prelude::*;
     let nv = mesh.positions.len();
     let (start, incident) = vertex_faces(mesh);
-    let mut fans = vec![0u32; nv];
-    let mut local: Vec<(u32, u32)> = Vec::new();
-    for v in 0..nv {
-        let faces = &incident[start[v] as usize..start[v + 1] as usize];
-        if faces.is_empty() {
-            continue;
+    fn root(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
         }
-        // Union the link vertices of each face at v; fans are the link's components.
-        local.clear();
-        let mut parent: Vec<usize> = Vec::with_capacity(2 * faces.len());
-        let id = |x: u32, local: &mut Vec<(u32, u32)>, parent: &mut Vec<usize>| -> usize {
-            if let Some(&(_, k)) = local.iter().find(|(y, _)| *y == x) {
-                return k as usize;
-            }
-            local.push((x, parent.len() as u32));
-            parent.push(parent.len());
-            parent.len() - 1
-        };
-        fn root(p: &mut [usize], mut x: usize) -> usize {
-            while p[x] != x {
-                p[x] = p[p[x]];
-                x = p[x];
-            }
-            x
-        }
-        for &f in faces {
-            let t = mesh.triangles[f as usize];
-            let k = t.iter().position(|&x| x == v as u32).unwrap_or(0);
-            let (a, b) = (t[(k + 1) % 3], t[(k + 2) % 3]);
-            let ia = id(a, &mut local, &mut parent);
-            let ib = id(b, &mut local, &mut parent);
-            let (ra, rb) = (root(&mut parent, ia), root(&mut parent, ib));
-            parent[ra.max(rb)] = ra.min(rb);
-        }
-        let n = parent.len();
-        fans[v] = (0..n).filter(|&x| root(&mut parent, x) == x).count() as u32;
+        x
     }
-    fans
+    // Each vertex is on its own; the scratch lists are reused within a thread.
+    (0..nv)
+        .into_par_iter()
+        .map_init(
+            || (Vec::<u32>::new(), Vec::<usize>::new()),
+            |(local, parent), v| {
+                let faces = &incident[start[v] as usize..start[v + 1] as usize];
+                if faces.is_empty() {
+                    return 0;
+                }
+                // Union the link vertices of each face at v; fans are the link's components.
+                local.clear();
+                parent.clear();
+                let mut id = |x: u32, parent: &mut Vec<usize>| -> usize {
+                    if let Some(k) = local.iter().position(|&y| y == x) {
+                        return k;
+                    }
+                    local.push(x);
+                    parent.push(parent.len());
+                    parent.len() - 1
+                };
+                for &f in faces {
+                    let t = mesh.triangles[f as usize];
+                    let k = t.iter().position(|&x| x == v as u32).unwrap_or(0);
+                    let (a, b) = (t[(k + 1) % 3], t[(k + 2) % 3]);
+                    let ia = id(a, parent);
+                    let ib = id(b, parent);
+                    let (ra, rb) = (root(parent, ia), root(parent, ib));
+                    parent[ra.max(rb)] = ra.min(rb);
+                }
+                let n = parent.len();
+                (0..n).filter(|&x| root(parent, x) == x).count() as u32
+            },
+        )
+        .collect()
 }
 
 /// Faces around each vertex as a compressed table: the faces of vertex `v` are

@@ -443,8 +443,7 @@ fn run(
     let mut tm = Timings::default();
     let clock = Instant::now();
     progress("prepare");
-    let input = facts(mesh);
-    let index = MeshIndex::new(mesh);
+    let (input, index) = rayon::join(|| facts(mesh), || MeshIndex::new(mesh));
     tm.prepare = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();

@@ -56,14 +56,19 @@ pub struct MeshIndex {
 impl MeshIndex {
     /// Prepares `mesh` (world coordinates).
     pub fn new(mesh: &TriMesh) -> MeshIndex {
-        let boxes: Vec<Aabb> = (0..mesh.triangles.len())
-            .into_par_iter()
-            .map(|t| tri_aabb(&mesh.tri(t)))
-            .collect();
-        let mut bvh = Bvh::build(&boxes);
-        let face_of = bvh.renumber_in_leaf_order();
-        let tris: Vec<Tri> = face_of.par_iter().map(|&f| mesh.tri(f as usize)).collect();
-        let (n, face_component) = face_components(mesh);
+        let ((tris, face_of, bvh, bounds), (n, face_component)) = rayon::join(
+            || {
+                let boxes: Vec<Aabb> = (0..mesh.triangles.len())
+                    .into_par_iter()
+                    .map(|t| tri_aabb(&mesh.tri(t)))
+                    .collect();
+                let mut bvh = Bvh::build(&boxes);
+                let face_of = bvh.renumber_in_leaf_order();
+                let tris: Vec<Tri> = face_of.par_iter().map(|&f| mesh.tri(f as usize)).collect();
+                (tris, face_of, bvh, bvh_root(&boxes))
+            },
+            || face_components(mesh),
+        );
         let mut representatives = vec![DVec3::ZERO; n];
         let mut seen = vec![false; n];
         for (t, &c) in face_component.iter().enumerate() {
@@ -76,7 +81,6 @@ impl MeshIndex {
             .iter()
             .map(|&p| Aabb { min: p, max: p })
             .collect();
-        let bounds = boxes.iter().fold(Aabb::EMPTY, |a, b| a.union(*b));
         MeshIndex {
             tris,
             face_of,
@@ -243,6 +247,40 @@ impl MeshIndex {
         ))
     }
 
+    /// Distance from `p` to the mesh, searching first below the distance to entry `hint` of
+    /// `tris` (the nearest entry of a point close by, when known) and updating `hint` to the
+    /// nearest entry of `p`. A good hint prunes most of the hierarchy from the start.
+    pub fn distance_with_hint(&self, p: DVec3, hint: &mut Option<u32>) -> f64 {
+        let mut best = f64::INFINITY;
+        if let Some(h) = *hint {
+            // Slightly above, so that the hinted face itself still counts.
+            best = point_triangle_distance2(p, &self.tris[h as usize]) * (1.0 + 1e-9)
+                + f64::MIN_POSITIVE;
+        }
+        for bound in [best, f64::INFINITY] {
+            let mut cut = bound;
+            let found = self.bvh.nearest_within(p, bound, &mut |i| {
+                let m = &self.tris[i as usize];
+                // Most faces of a leaf are farther than the best by their box alone.
+                if tri_aabb(m).distance_squared(p) >= cut {
+                    return f64::INFINITY;
+                }
+                let d = point_triangle_distance2(p, m);
+                cut = cut.min(d);
+                d
+            });
+            if let Some((i, d2)) = found {
+                *hint = Some(i);
+                return d2.sqrt();
+            }
+            if bound == f64::INFINITY {
+                break;
+            }
+        }
+        *hint = None;
+        0.0
+    }
+
     /// Smallest distance from triangle `t` to the mesh.
     pub fn triangle_distance(&self, t: &Tri) -> f64 {
         let b = tri_aabb(t);
@@ -253,6 +291,14 @@ impl MeshIndex {
             })
             .map_or(f64::INFINITY, |(_, d2)| d2.sqrt())
     }
+}
+
+/// The union of the boxes.
+fn bvh_root(boxes: &[Aabb]) -> Aabb {
+    boxes
+        .par_iter()
+        .copied()
+        .reduce(|| Aabb::EMPTY, Aabb::union)
 }
 
 /// Options of [`check`].
@@ -744,9 +790,17 @@ fn cage_to_mesh_distances(
             v
         }))
         .collect();
+    // Neighbouring samples have neighbouring nearest faces: each chunk passes its last
+    // answer on as the next query's starting bound.
     let d: Vec<f64> = pts
-        .par_iter()
-        .map(|&p| index.closest_point(p).map_or(0.0, |(_, d)| d))
+        .par_chunks(64)
+        .flat_map_iter(|chunk| {
+            let mut hint = None;
+            chunk
+                .iter()
+                .map(|&p| index.distance_with_hint(p, &mut hint))
+                .collect::<Vec<_>>()
+        })
         .collect();
     let max = d.iter().copied().fold(0.0, f64::max);
     let mean = d.iter().sum::<f64>() / d.len() as f64;

@@ -183,6 +183,19 @@ pub fn tri_tri_intersect(a: &Tri, b: &Tri) -> bool {
 /// other triangle: the rest of their intersection is a segment from the shared vertex whose far
 /// end lies on such an edge.
 pub fn tri_tri_intersect_shared_vertex(a: &Tri, b: &Tri) -> bool {
+    // When the other two corners of one triangle lie strictly on one side of the other's
+    // plane, that plane meets the first triangle only at the shared vertex: nothing else can
+    // be common. This settles most neighbouring faces with two determinants.
+    let strictly_one_side = |p: &Tri, q: &Tri| {
+        let (s1, s2) = (
+            orient3d(p[0], p[1], p[2], q[1]),
+            orient3d(p[0], p[1], p[2], q[2]),
+        );
+        (s1 > 0.0 && s2 > 0.0) || (s1 < 0.0 && s2 < 0.0)
+    };
+    if strictly_one_side(b, a) || strictly_one_side(a, b) {
+        return false;
+    }
     seg_tri_intersect(a[1], a[2], b) || seg_tri_intersect(b[1], b[2], a)
 }
 
