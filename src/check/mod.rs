@@ -112,12 +112,9 @@ impl MeshIndex {
         let mut best = cap * cap;
         // Distance to the face's plane bounds the distance to the face from below; for a box,
         // its nearest corner along the normal gives the bound.
-        let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
-        let off = n.dot(t[0]);
+        let plane = Plane::of(t);
         let plane_gap = |bx: &Aabb| -> f64 {
-            let c = n.dot(bx.center()) - off;
-            let r = n.abs().dot((bx.max - bx.min) * 0.5);
-            let g = c.abs() - r;
+            let g = plane.box_gap(bx);
             if g > 0.0 {
                 g * g
             } else {
@@ -160,17 +157,11 @@ impl MeshIndex {
             return Some(need + cap);
         }
         let b = tri_aabb(t);
-        let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
-        let off = n.dot(t[0]);
-        let nabs = n.abs();
+        let plane = Plane::of(t);
+        let (o, n) = (plane.o, plane.n);
         // Distance from a box to the plane of `t` and the box-box distance both bound the
         // distance from `t` to anything in the box from below.
-        let lower = |bx: &Aabb| -> f64 {
-            let c = n.dot(bx.center()) - off;
-            let r = nabs.dot((bx.max - bx.min) * 0.5);
-            let g = c.abs() - r;
-            box_box_distance2(&b, bx).sqrt().max(g)
-        };
+        let lower = |bx: &Aabb| -> f64 { box_box_distance2(&b, bx).sqrt().max(plane.box_gap(bx)) };
         let mut bound = need + cap;
         let mut stack = [(0usize, 0.0f64); 64];
         let mut top = 1;
@@ -191,7 +182,7 @@ impl MeshIndex {
                     let m = &self.tris[i as usize];
                     let mb = tri_aabb(m);
                     // The corners' distances to the plane of `t`, when all on one side.
-                    let (d0, d1, d2) = (n.dot(m[0]) - off, n.dot(m[1]) - off, n.dot(m[2]) - off);
+                    let (d0, d1, d2) = (n.dot(m[0] - o), n.dot(m[1] - o), n.dot(m[2] - o));
                     let side = if d0 > 0.0 && d1 > 0.0 && d2 > 0.0 {
                         d0.min(d1).min(d2)
                     } else if d0 < 0.0 && d1 < 0.0 && d2 < 0.0 {
@@ -290,6 +281,37 @@ impl MeshIndex {
                 d * d
             })
             .map_or(f64::INFINITY, |(_, d2)| d2.sqrt())
+    }
+}
+
+/// The plane of a triangle, for lower bounds of distances to it.
+struct Plane {
+    /// A corner: everything is measured from it, since far from the origin `n . p - n . o`
+    /// would cancel the gap away.
+    o: DVec3,
+    /// Unit normal (zero for a degenerate triangle, which makes every gap zero).
+    n: DVec3,
+    nabs: DVec3,
+}
+
+impl Plane {
+    fn of(t: &Tri) -> Plane {
+        let o = t[0];
+        let n = (t[1] - o).cross(t[2] - o).normalize_or_zero();
+        Plane {
+            o,
+            n,
+            nabs: n.abs(),
+        }
+    }
+
+    /// Distance from the plane to the box when the box is on one side, else at most zero.
+    #[inline]
+    fn box_gap(&self, bx: &Aabb) -> f64 {
+        let (lo, hi) = (bx.min - self.o, bx.max - self.o);
+        let c = self.n.dot((lo + hi) * 0.5);
+        let r = self.nabs.dot((hi - lo) * 0.5);
+        c.abs() - r
     }
 }
 
