@@ -453,8 +453,17 @@ pub struct CheckReport {
 
 /// Checks `cage` against `mesh`.
 pub fn check(mesh: &TriMesh, cage: &TriMesh, opts: &CheckOptions) -> CheckReport {
-    let index = MeshIndex::new(mesh);
-    check_indexed(mesh, &index, cage, opts)
+    // The three passes over the whole mesh are independent.
+    let (index, (mf, hull)) = rayon::join(
+        || MeshIndex::new(mesh),
+        || {
+            rayon::join(
+                || facts(mesh),
+                || opts.hull.then(|| hull_volume(mesh)).flatten(),
+            )
+        },
+    );
+    check_core(mesh, &index, &mf, hull, cage, opts)
 }
 
 /// Checks `cage` against a mesh already prepared in `index`.
@@ -476,6 +485,25 @@ pub fn check_prepared(
     cage: &TriMesh,
     opts: &CheckOptions,
 ) -> CheckReport {
+    let (mf, hull) = rayon::join(
+        || match mesh_facts {
+            Some(f) => std::borrow::Cow::Borrowed(f),
+            None => std::borrow::Cow::Owned(facts(mesh)),
+        },
+        || opts.hull.then(|| hull_volume(mesh)).flatten(),
+    );
+    check_core(mesh, index, &mf, hull, cage, opts)
+}
+
+/// The checks once the mesh's facts and hull volume are known.
+fn check_core(
+    mesh: &TriMesh,
+    index: &MeshIndex,
+    mf: &crate::mesh::MeshFacts,
+    hull: Option<f64>,
+    cage: &TriMesh,
+    opts: &CheckOptions,
+) -> CheckReport {
     let cf = facts(cage);
     let ctris: Vec<Tri> = (0..cage.triangles.len()).map(|t| cage.tri(t)).collect();
     let degenerate = ctris.par_iter().filter(|t| is_degenerate(t)).count();
@@ -489,37 +517,23 @@ pub fn check_prepared(
     let close: Vec<AtomicBool> = (0..index.tris.len())
         .map(|_| AtomicBool::new(false))
         .collect();
-    // The mesh's own facts and hull are sequential work; they overlap the cage passes.
-    let ((mf, hull), ()) = rayon::join(
-        || {
-            (
-                mesh_facts.cloned().unwrap_or_else(|| facts(mesh)),
-                if opts.hull { hull_volume(mesh) } else { None },
-            )
-        },
-        || {
-            let slack = DVec3::splat(margin * (1.0 + 1e-9));
-            ctris.par_iter().for_each(|t| {
-                let q = tri_aabb(t).dilate(margin);
-                index.bvh.visit(
-                    |b| {
-                        b.overlaps(&q)
-                            && tri_box_overlap(b.center(), (b.max - b.min) * 0.5 + slack, t)
-                    },
-                    |i| {
-                        let m = &index.tris[i as usize];
-                        if !tri_tri_separated(t, m, margin) {
-                            close[i as usize].store(true, Ordering::Relaxed);
-                            if tri_tri_intersect(t, m) {
-                                touching[i as usize].store(true, Ordering::Relaxed);
-                            }
-                        }
-                        true
-                    },
-                );
-            });
-        },
-    );
+    let slack = DVec3::splat(margin * (1.0 + 1e-9));
+    ctris.par_iter().for_each(|t| {
+        let q = tri_aabb(t).dilate(margin);
+        index.bvh.visit(
+            |b| b.overlaps(&q) && tri_box_overlap(b.center(), (b.max - b.min) * 0.5 + slack, t),
+            |i| {
+                let m = &index.tris[i as usize];
+                if !tri_tri_separated(t, m, margin) {
+                    close[i as usize].store(true, Ordering::Relaxed);
+                    if tri_tri_intersect(t, m) {
+                        touching[i as usize].store(true, Ordering::Relaxed);
+                    }
+                }
+                true
+            },
+        );
+    });
     // Back from leaf order to mesh face order.
     let mut touching_faces = vec![false; index.tris.len()];
     for (k, a) in touching.into_iter().enumerate() {
@@ -543,7 +557,7 @@ pub fn check_prepared(
     let min_gap = f64::from_bits(best.into_inner());
 
     let wind = WindingIndex::new(cage);
-    let not_inside = vertices_not_inside(mesh, index, &wind, &touching);
+    let not_inside = vertices_not_inside(mesh, index, mf, &wind, &touching, faces_touching);
 
     let diag = (index.bounds.max - index.bounds.min)
         .length()
@@ -726,10 +740,20 @@ pub fn faces_meet_with(ft: [u32; 3], a: &Tri, fu: [u32; 3], b: &Tri) -> bool {
 fn vertices_not_inside(
     mesh: &TriMesh,
     index: &MeshIndex,
+    mf: &crate::mesh::MeshFacts,
     wind: &WindingIndex,
     touching: &[bool],
+    faces_touching: usize,
 ) -> usize {
     let ncomp = index.representatives.len();
+    if faces_touching == 0 && mf.per_component.len() == ncomp {
+        // Every part is judged by one point: count the vertices of the parts outside.
+        return (0..ncomp)
+            .into_par_iter()
+            .filter(|&c| !wind.inside(index.representatives[c]))
+            .map(|c| mf.per_component[c].vertices)
+            .sum();
+    }
     // A part with a touching face is judged vertex by vertex; the others by one point.
     let mut part_touches = vec![false; ncomp];
     for (t, &c) in index.face_component.iter().enumerate() {
