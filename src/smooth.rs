@@ -119,6 +119,8 @@ pub fn smooth(
         })
         .collect();
     let mut pending = clearance.clone();
+    // Per face, the mesh face that came nearest in its last exact test (u32::MAX for none).
+    let mut witness = vec![u32::MAX; triangles.len()];
     // Round stamps: which faces changed in a round, and which of them meet another face.
     let mut in_round = vec![u32::MAX; triangles.len()];
     let mut bad_round = vec![u32::MAX; triangles.len()];
@@ -190,13 +192,18 @@ pub fn smooth(
                     pending[f as usize] = clearance[f as usize];
                 }
             }
-            let results: Vec<(u32, Result<f64, ()>)> = dirty_faces
+            let results: Vec<(u32, Result<f64, ()>, u32)> = dirty_faces
                 .par_iter()
                 .filter(|&&t| bad_round[t as usize] != stamp)
-                .map(|&t| (t, ctx.face_ok(t as usize, clearance[t as usize])))
+                .map(|&t| {
+                    let mut w = Some(witness[t as usize]).filter(|&w| w != u32::MAX);
+                    let r = ctx.face_ok(t as usize, clearance[t as usize], &mut w);
+                    (t, r, w.unwrap_or(u32::MAX))
+                })
                 .collect();
             let mut failed: Vec<u32> = Vec::new();
-            for (t, r) in results {
+            for (t, r, w) in results {
+                witness[t as usize] = w;
                 match r {
                     Ok(c) => pending[t as usize] = c,
                     Err(()) => {
@@ -297,8 +304,9 @@ struct FaceCheck<'a> {
 impl FaceCheck<'_> {
     /// Whether face `t` at its new position is safe apart from the other cage faces, given a
     /// lower bound `clearance` of its distance to the mesh at its old position. On success, a
-    /// lower bound at the new position.
-    fn face_ok(&self, t: usize, clearance: f64) -> Result<f64, ()> {
+    /// lower bound at the new position. `witness` is the mesh face that came nearest to it
+    /// before, tried first, and updated.
+    fn face_ok(&self, t: usize, clearance: f64, witness: &mut Option<u32>) -> Result<f64, ()> {
         let f = self.tris[t];
         let a: Tri = f.map(|i| self.new[i as usize]);
         let a0: Tri = f.map(|i| self.old[i as usize]);
@@ -329,7 +337,9 @@ impl FaceCheck<'_> {
         if bound >= need {
             return Ok(bound);
         }
-        self.index.clearance(&a, need, self.cap).ok_or(())
+        self.index
+            .clearance_with_witness(&a, need, self.cap, witness)
+            .ok_or(())
     }
 
     /// The pairs `[t, u]` of face `t` with the cage faces it meets at the new positions,

@@ -150,6 +150,24 @@ impl MeshIndex {
     /// faces in view instead of every face within `cap`. What is proved is the same: `None`
     /// only on an exact distance below `need`, otherwise every mesh face at least the bound away.
     pub fn clearance(&self, t: &Tri, need: f64, cap: f64) -> Option<f64> {
+        self.clearance_with_witness(t, need, cap, &mut None)
+    }
+
+    /// [`MeshIndex::clearance`] that first tries `witness`, an entry of `tris` that came close
+    /// before (a face that moved a little usually fails against the same mesh face), and
+    /// leaves in it the nearest entry measured exactly, if any.
+    pub fn clearance_with_witness(
+        &self,
+        t: &Tri,
+        need: f64,
+        cap: f64,
+        witness: &mut Option<u32>,
+    ) -> Option<f64> {
+        if let Some(w) = *witness {
+            if tri_tri_distance(t, &self.tris[w as usize]) < need {
+                return None;
+            }
+        }
         /// A subtree is summarised by its box distance when its diagonal is at most this
         /// fraction of that distance: the bound then loses at most about a third.
         const OPEN: f64 = 0.5;
@@ -163,6 +181,7 @@ impl MeshIndex {
         // distance from `t` to anything in the box from below.
         let lower = |bx: &Aabb| -> f64 { box_box_distance2(&b, bx).sqrt().max(plane.box_gap(bx)) };
         let mut bound = need + cap;
+        let mut nearest = f64::INFINITY;
         let mut stack = [(0usize, 0.0f64); 64];
         let mut top = 1;
         stack[0] = (0, lower(self.bvh.node_box(0)));
@@ -200,7 +219,12 @@ impl MeshIndex {
                     }
                     let d = tri_tri_distance(t, m);
                     if d < need {
+                        *witness = Some(i);
                         return None;
+                    }
+                    if d < nearest {
+                        nearest = d;
+                        *witness = Some(i);
                     }
                     bound = bound.min(d);
                 }
