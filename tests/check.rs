@@ -151,6 +151,7 @@ fn clearance_agrees_with_brute_force(mesh: &cagegen::TriMesh, queries: usize) {
     let diag = (b.max - b.min).length();
     let mut rng = Mix(7);
     let (mut refused, mut ratios) = (0, Vec::new());
+    let mut witness = None;
     for _ in 0..queries {
         let v = mesh.pos((rng.unit() * mesh.positions.len() as f64) as u32);
         let c = v + rng.vec() * (0.05 * diag * rng.unit());
@@ -165,6 +166,10 @@ fn clearance_agrees_with_brute_force(mesh: &cagegen::TriMesh, queries: usize) {
         let brute = (0..mesh.triangles.len())
             .map(|f| tri_tri_distance(&t, &mesh.tri(f)))
             .fold(f64::INFINITY, f64::min);
+        // A witness left by the previous query changes where the search starts, never the
+        // answer.
+        let with_witness = index.clearance_with_witness(&t, need, cap, &mut witness);
+        assert_eq!(with_witness.is_none(), brute < need, "witness {witness:?}");
         match index.clearance(&t, need, cap) {
             None => {
                 assert!(brute < need, "refused at distance {brute} >= {need}");
