@@ -64,6 +64,15 @@ fn nondegenerate_axis(t: &Tri) -> Option<usize> {
         .find(|&k| orient2d(proj(t[0], k), proj(t[1], k), proj(t[2], k)) != 0.0)
 }
 
+/// Whether `p`, exactly in the plane of the non-degenerate triangle `t`, lies in the closed
+/// triangle.
+pub fn coplanar_point_in_triangle(p: DVec3, t: &Tri) -> bool {
+    match nondegenerate_axis(t) {
+        Some(k) => point_in_tri_2d(proj(p, k), proj(t[0], k), proj(t[1], k), proj(t[2], k)),
+        None => false,
+    }
+}
+
 /// Whether the three points are exactly collinear (or coincide).
 pub fn is_degenerate(t: &Tri) -> bool {
     nondegenerate_axis(t).is_none()

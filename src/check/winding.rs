@@ -6,11 +6,17 @@
 //! (1983); far from the query, whole subtrees of the [`Bvh`] are replaced by their dipole term,
 //! as in Barill, Dickson, Schmidt, Levin, Jacobson, "Fast winding numbers for soups and clouds"
 //! (SIGGRAPH 2018, doi:10.1145/3197517.3201337). A subtree is expanded when the query is within
-//! `BETA` times its radius, so everything near the query is summed exactly. When the
-//! approximation leaves the answer ambiguous, [`WindingIndex::inside`] recomputes it exactly.
+//! `BETA` times its radius, so everything near the query is summed exactly.
+//!
+//! For a closed, consistently oriented mesh (every edge used once each way, as in a valid
+//! cage) the winding number is also the signed number of times a ray from the point crosses
+//! the surface, and [`WindingIndex::inside`] counts those crossings with exact orientation
+//! predicates: no rounding can flip the answer, and a query costs a walk down the hierarchy
+//! instead of a pass over every face. A ray that meets an edge or a vertex exactly is retried
+//! in another direction.
 
 use super::bvh::{Aabb, Bvh};
-use super::predicates::{tri_aabb, Tri};
+use super::predicates::{coplanar_point_in_triangle, is_degenerate, orient3d, tri_aabb, Tri};
 use crate::mesh::TriMesh;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -50,7 +56,32 @@ pub struct WindingIndex {
     tris: Vec<Tri>,
     bvh: Bvh,
     dipoles: Vec<Dipole>,
+    /// Every edge is used as often in one direction as in the other: the faces bound a
+    /// region and ray crossings count its winding number.
+    cycle: bool,
 }
+
+/// What a ray from a point meets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Crossings {
+    /// The point lies on the surface.
+    On,
+    /// Signed number of crossings: the winding number.
+    Count(i64),
+}
+
+/// Ray directions, none along a simple lattice direction, so that rays from points of a grid
+/// rarely meet an edge exactly; the next one is tried when one does.
+const DIRECTIONS: [[f64; 3]; 8] = [
+    [0.823_549_21, 0.374_103_38, 0.426_317_95],
+    [-0.291_735_54, 0.861_201_13, 0.416_274_42],
+    [0.377_191_81, -0.524_781_17, 0.763_127_06],
+    [-0.612_847_33, -0.433_516_39, -0.660_219_77],
+    [0.154_823_19, 0.285_116_74, -0.945_910_63],
+    [-0.911_375_25, 0.127_390_42, -0.391_203_51],
+    [0.538_170_66, -0.799_642_41, -0.266_043_87],
+    [-0.080_215_37, -0.971_532_28, 0.222_857_14],
+];
 
 impl WindingIndex {
     /// Prepares `mesh`.
@@ -108,7 +139,81 @@ impl WindingIndex {
             };
             dipoles[k] = d;
         }
-        WindingIndex { tris, bvh, dipoles }
+        let cycle = !tris.is_empty()
+            && crate::mesh::edges(mesh)
+                .iter()
+                .all(|e| 2 * e.forward == e.faces);
+        WindingIndex {
+            tris,
+            bvh,
+            dipoles,
+            cycle,
+        }
+    }
+
+    /// The signed crossings of the segment from `q` to a point past the mesh's box in one of
+    /// the [`DIRECTIONS`]; `None` when every direction meets an edge or vertex exactly.
+    fn crossings(&self, q: DVec3) -> Option<Crossings> {
+        let bounds = self.bvh.root_box();
+        let reach = (bounds.max - bounds.min).length() + q.distance(bounds.center());
+        'direction: for dir in DIRECTIONS {
+            let dir = DVec3::from(dir);
+            let mut far = q + dir * (2.0 * reach + 1.0);
+            while bounds.contains(far) {
+                far = q + (far - q) * 2.0;
+            }
+            let (mut count, mut degenerate, mut on) = (0i64, false, false);
+            self.bvh.visit(
+                |b| segment_may_meet_box(q, far, b),
+                |i| {
+                    let [a, b, c] = self.tris[i as usize];
+                    let (sq, sf) = (orient3d(a, b, c, q), orient3d(a, b, c, far));
+                    if sf == 0.0 {
+                        // A zero-area face bounds nothing; any other face in the plane of
+                        // the segment's far end needs another direction.
+                        if sq == 0.0 && is_degenerate(&[a, b, c]) {
+                            return true;
+                        }
+                        degenerate = true;
+                        return false;
+                    }
+                    if sq == 0.0 {
+                        if coplanar_point_in_triangle(q, &[a, b, c]) {
+                            on = true;
+                            return false;
+                        }
+                        return true;
+                    }
+                    if (sq > 0.0) == (sf > 0.0) {
+                        return true;
+                    }
+                    let o = [
+                        orient3d(q, far, a, b),
+                        orient3d(q, far, b, c),
+                        orient3d(q, far, c, a),
+                    ];
+                    let pos = o.iter().filter(|&&x| x > 0.0).count();
+                    let neg = o.iter().filter(|&&x| x < 0.0).count();
+                    if pos == 3 || neg == 3 {
+                        // Positive means `q` is behind the outward face: the ray leaves.
+                        count += if sq > 0.0 { 1 } else { -1 };
+                    } else if pos == 0 || neg == 0 {
+                        // Through an edge or a vertex.
+                        degenerate = true;
+                        return false;
+                    }
+                    true
+                },
+            );
+            if on {
+                return Some(Crossings::On);
+            }
+            if degenerate {
+                continue 'direction;
+            }
+            return Some(Crossings::Count(count));
+        }
+        None
     }
 
     /// Winding number at `q`, exact near `q` and approximated by dipoles far from it.
@@ -151,6 +256,13 @@ impl WindingIndex {
     /// cages the pipeline makes but not provably so for any input (many nested layers can
     /// push the dipole error past one half).
     pub fn winding_integer(&self, q: DVec3) -> i64 {
+        if self.cycle {
+            match self.crossings(q) {
+                Some(Crossings::Count(w)) => return w,
+                Some(Crossings::On) => return 0,
+                None => {}
+            }
+        }
         if self.tris.len() <= EXACT_FACES {
             return self.winding_exact(q).round() as i64;
         }
@@ -161,8 +273,16 @@ impl WindingIndex {
         self.winding_exact(q).round() as i64
     }
 
-    /// Whether `q` has winding number 1 (inside a closed outward surface).
+    /// Whether `q` has winding number 1 (inside a closed outward surface) and is not on the
+    /// surface. Exact for a closed, consistently oriented mesh.
     pub fn inside(&self, q: DVec3) -> bool {
+        if self.cycle {
+            match self.crossings(q) {
+                Some(Crossings::Count(w)) => return w == 1,
+                Some(Crossings::On) => return false,
+                None => {}
+            }
+        }
         self.winding_integer(q) == 1
     }
 
@@ -173,6 +293,39 @@ impl WindingIndex {
             .map(|&q| self.winding_integer(q))
             .collect()
     }
+}
+
+/// Whether the segment `p`-`q` may meet the box: a slab test on the box grown by far more than
+/// the rounding of the test, so it never misses (the exact tests decide).
+fn segment_may_meet_box(p: DVec3, q: DVec3, b: &Aabb) -> bool {
+    let scale = b
+        .min
+        .abs()
+        .max(b.max.abs())
+        .max(p.abs())
+        .max(q.abs())
+        .max_element();
+    let pad = DVec3::splat(1e-9 * scale + f64::MIN_POSITIVE);
+    let (lo, hi) = (b.min - pad, b.max + pad);
+    let d = q - p;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for k in 0..3 {
+        if d[k] == 0.0 {
+            if p[k] < lo[k] || p[k] > hi[k] {
+                return false;
+            }
+            continue;
+        }
+        let (a, c) = ((lo[k] - p[k]) / d[k], (hi[k] - p[k]) / d[k]);
+        let (a, c) = if a <= c { (a, c) } else { (c, a) };
+        // Widened a little more, for the rounding of the division.
+        t0 = t0.max(a - 1e-9 * a.abs());
+        t1 = t1.min(c + 1e-9 * c.abs());
+        if t0 > t1 {
+            return false;
+        }
+    }
+    true
 }
 
 #[cfg(test)]
@@ -230,6 +383,94 @@ mod tests {
             } else if r > 1.05 {
                 assert_eq!(w.winding_integer(q), 0);
             }
+        }
+    }
+
+    fn flipped(m: &TriMesh) -> TriMesh {
+        TriMesh {
+            positions: m.positions.clone(),
+            triangles: m.triangles.iter().map(|t| [t[0], t[2], t[1]]).collect(),
+        }
+    }
+
+    fn scaled(m: &TriMesh, s: f64) -> TriMesh {
+        TriMesh {
+            positions: m.positions.iter().map(|p| p.map(|x| x * s)).collect(),
+            triangles: m.triangles.clone(),
+        }
+    }
+
+    fn concat(a: &TriMesh, b: &TriMesh) -> TriMesh {
+        let n = a.positions.len() as u32;
+        let mut m = a.clone();
+        m.positions.extend_from_slice(&b.positions);
+        m.triangles
+            .extend(b.triangles.iter().map(|t| t.map(|i| i + n)));
+        m
+    }
+
+    #[test]
+    fn crossings_agree_with_the_solid_angle_sum() {
+        // One sphere, two nested spheres (winding 2 in the middle), and a sphere inside an
+        // inward one (winding 0 in the middle, -1 between them).
+        let s = sphere(16);
+        let cases = [
+            s.clone(),
+            concat(&s, &scaled(&s, 0.5)),
+            concat(&flipped(&s), &scaled(&s, 0.5)),
+        ];
+        for m in &cases {
+            let w = WindingIndex::new(m);
+            assert!(w.cycle);
+            for i in 0..300 {
+                let f = i as f64;
+                let q = DVec3::new((f * 0.37).sin(), (f * 0.71).cos(), (f * 0.13).sin()) * 1.4;
+                let r = q.length();
+                // Away from both surfaces the float sum rounds safely.
+                if (r - 1.0).abs() < 0.05 || (r - 0.5).abs() < 0.05 {
+                    continue;
+                }
+                let exact = w.winding_exact(q).round() as i64;
+                assert_eq!(w.crossings(q), Some(Crossings::Count(exact)), "{q}");
+                assert_eq!(w.inside(q), exact == 1);
+            }
+        }
+    }
+
+    #[test]
+    fn points_on_the_surface_are_not_inside() {
+        let m = sphere(12);
+        let w = WindingIndex::new(&m);
+        for (k, p) in m.positions.iter().enumerate().step_by(7) {
+            assert_eq!(
+                w.crossings(DVec3::from(*p)),
+                Some(Crossings::On),
+                "vertex {k}"
+            );
+            assert!(!w.inside(DVec3::from(*p)));
+        }
+    }
+
+    #[test]
+    fn open_meshes_fall_back_to_the_solid_angle_sum() {
+        let mut m = sphere(12);
+        m.triangles.pop();
+        let w = WindingIndex::new(&m);
+        assert!(!w.cycle);
+        assert!(w.inside(DVec3::ZERO));
+        assert!(!w.inside(DVec3::splat(3.0)));
+    }
+
+    #[test]
+    fn large_cages_are_exact_too() {
+        // Above EXACT_FACES the crossings still decide.
+        let m = sphere(240);
+        assert!(m.triangles.len() > EXACT_FACES);
+        let w = WindingIndex::new(&m);
+        for i in 0..50 {
+            let f = i as f64 / 50.0;
+            assert!(w.inside(DVec3::new(0.9 * f, -0.3 * f, 0.2)));
+            assert!(!w.inside(DVec3::new(1.01 + f, 0.02, -0.3 * f)));
         }
     }
 }
