@@ -126,19 +126,8 @@ fn an_inward_cage_is_caught() {
     assert!(!r.valid && !r.cage.outward && r.cage.oriented);
 }
 
-/// A small deterministic generator (splitmix64), so the query set is the same everywhere.
-struct Mix(u64);
-impl Mix {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn vec(&mut self) -> glam::DVec3 {
-        glam::DVec3::new(self.unit(), self.unit(), self.unit()) * 2.0 - 1.0
-    }
+fn random_vec(rng: &mut Rng) -> glam::DVec3 {
+    glam::DVec3::new(rng.unit(), rng.unit(), rng.unit()) * 2.0 - 1.0
 }
 
 /// The smoothing's clearance query against the distance to every mesh face, one by one: it
@@ -149,17 +138,17 @@ fn clearance_agrees_with_brute_force(mesh: &cagegen::TriMesh, queries: usize) {
     let index = cagegen::check::MeshIndex::new(mesh);
     let b = mesh.bounds();
     let diag = (b.max - b.min).length();
-    let mut rng = Mix(7);
+    let mut rng = Rng(7);
     let (mut refused, mut ratios) = (0, Vec::new());
     let mut witness = None;
     for _ in 0..queries {
         let v = mesh.pos((rng.unit() * mesh.positions.len() as f64) as u32);
-        let c = v + rng.vec() * (0.05 * diag * rng.unit());
+        let c = v + random_vec(&mut rng) * (0.05 * diag * rng.unit());
         let size = diag * (0.002 + 0.05 * rng.unit());
         let t = [
-            c + rng.vec() * size,
-            c + rng.vec() * size,
-            c + rng.vec() * size,
+            c + random_vec(&mut rng) * size,
+            c + random_vec(&mut rng) * size,
+            c + random_vec(&mut rng) * size,
         ];
         let need = diag * (1e-4 + 1e-2 * rng.unit());
         let cap = 0.02 * diag;

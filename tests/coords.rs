@@ -4,6 +4,7 @@
 //! that define them. Worst errors are printed (`cargo test --release -- --nocapture`).
 
 mod common;
+use common::Rng;
 use std::collections::HashMap;
 use std::f64::consts::PI;
 use std::path::PathBuf;
@@ -45,26 +46,12 @@ fn mat_vec(m: &[[f64; 3]; 3], v: V) -> V {
     [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
 }
 
-/// SplitMix64.
-struct Rng(u64);
+/// Random rotations for the tests here.
+trait Rotations {
+    fn rotation(&mut self) -> [[f64; 3]; 3];
+}
 
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    fn index(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
+impl Rotations for Rng {
     fn rotation(&mut self) -> [[f64; 3]; 3] {
         let q = loop {
             let q = [0; 4].map(|_| self.range(-1.0, 1.0));
@@ -309,7 +296,7 @@ fn interior_points(m: &TriMesh, n: usize, margin: f64, rng: &mut Rng) -> Vec<V> 
 fn near_face_points(m: &TriMesh, n: usize, delta: f64, rng: &mut Rng) -> Vec<V> {
     let mut out = Vec::with_capacity(n);
     while out.len() < n {
-        let f = rng.index(m.triangles.len());
+        let f = rng.below(m.triangles.len());
         let p = face_point(m, f, rng);
         let x = sub(p, scale(face_normal(m, f), delta));
         if winding(m, x) > 0.5 {
@@ -339,7 +326,7 @@ fn near_edge_and_vertex_points(m: &TriMesh, n: usize, delta: f64, rng: &mut Rng)
     let mut out = Vec::with_capacity(n);
     while out.len() < n {
         let (p, nrm) = if out.len() % 2 == 0 {
-            let ((a, b), nrm) = edges[rng.index(edges.len())];
+            let ((a, b), nrm) = edges[rng.below(edges.len())];
             let s = rng.range(0.1, 0.9);
             let p = add(
                 scale(m.positions[a as usize], 1.0 - s),
@@ -347,7 +334,7 @@ fn near_edge_and_vertex_points(m: &TriMesh, n: usize, delta: f64, rng: &mut Rng)
             );
             (p, nrm)
         } else {
-            let v = rng.index(m.positions.len());
+            let v = rng.below(m.positions.len());
             (m.positions[v], vertex_normal[v])
         };
         let x = sub(p, scale(nrm, delta / norm(nrm)));
@@ -595,12 +582,12 @@ fn mvc_reproduce_affine_maps_near_and_on_the_cage() {
         // Exactly on faces, on edges and at vertices (up to the rounding of the combination).
         let mut points = Vec::new();
         for _ in 0..200 {
-            points.push(face_point(&m, rng.index(m.triangles.len()), &mut rng));
-            let t = m.triangles[rng.index(m.triangles.len())];
+            points.push(face_point(&m, rng.below(m.triangles.len()), &mut rng));
+            let t = m.triangles[rng.below(m.triangles.len())];
             let s = rng.unit();
             let (a, b) = (m.positions[t[0] as usize], m.positions[t[1] as usize]);
             points.push(add(scale(a, 1.0 - s), scale(b, s)));
-            points.push(m.positions[rng.index(m.positions.len())]);
+            points.push(m.positions[rng.below(m.positions.len())]);
         }
         let worst = check_mvc_affine(&m, &points, &CoordsOptions::DEFAULT, &mut rng);
         eprintln!("mvc on faces, edges, vertices, {name}: worst {worst:.2e}");
@@ -612,7 +599,7 @@ fn mvc_on_the_cage_are_barycentric_coordinates() {
     let mut rng = Rng(3);
     let m = perturbed_sphere(1, 11);
     for _ in 0..100 {
-        let f = rng.index(m.triangles.len());
+        let f = rng.below(m.triangles.len());
         let bary = random_bary(&mut rng);
         let [p0, p1, p2] = m.triangles[f].map(|i| m.positions[i as usize]);
         let x = add(
@@ -629,7 +616,7 @@ fn mvc_on_the_cage_are_barycentric_coordinates() {
     }
     // On an edge: linear interpolation of its two ends.
     for _ in 0..50 {
-        let t = m.triangles[rng.index(m.triangles.len())];
+        let t = m.triangles[rng.below(m.triangles.len())];
         let sv = rng.range(0.05, 0.95);
         let (a, b) = (t[0] as usize, t[1] as usize);
         let x = add(scale(m.positions[a], 1.0 - sv), scale(m.positions[b], sv));
@@ -664,7 +651,7 @@ fn mvc_match_quadrature_of_the_integral_definition() {
         let mut planar = 0;
         while planar < 3 && tries < 20000 {
             tries += 1;
-            let f = rng.index(m.triangles.len());
+            let f = rng.below(m.triangles.len());
             let n = face_normal(&m, f);
             let c = face_point(&m, f, &mut rng);
             let dir = [0, 1, 2].map(|_| rng.range(-1.0, 1.0));

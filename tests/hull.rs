@@ -12,31 +12,20 @@ use robust::{orient2d, orient3d, Coord, Coord3D};
 use std::collections::{BTreeSet, HashMap, HashSet};
 use std::path::PathBuf;
 
+mod common;
+use common::Rng;
+
 // ---------------------------------------------------------------------------------------------
 // Helpers
 // ---------------------------------------------------------------------------------------------
 
-/// SplitMix64: deterministic inputs without a random-number crate.
-struct Rng(u64);
+/// Random directions and shuffles for the tests here.
+trait Draws {
+    fn direction(&mut self) -> [f64; 3];
+    fn shuffle<T>(&mut self, v: &mut [T]);
+}
 
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn below(&mut self, n: u64) -> u64 {
-        self.next_u64() % n
-    }
-
+impl Draws for Rng {
     fn direction(&mut self) -> [f64; 3] {
         loop {
             let p = [
@@ -54,7 +43,7 @@ impl Rng {
 
     fn shuffle<T>(&mut self, v: &mut [T]) {
         for i in (1..v.len()).rev() {
-            v.swap(i, self.below(i as u64 + 1) as usize);
+            v.swap(i, self.below(i + 1));
         }
     }
 }
@@ -435,9 +424,9 @@ fn cube_corners_repeated_with_points_on_faces_and_edges() {
     // Points exactly on the faces and edges of the unit cube (one or two coordinates 0 or 1).
     for _ in 0..3000 {
         let mut p = [rng.unit(), rng.unit(), rng.unit()];
-        let fixed = 1 + rng.below(2) as usize;
+        let fixed = 1 + rng.below(2);
         for _ in 0..fixed {
-            p[rng.below(3) as usize] = rng.below(2) as f64;
+            p[rng.below(3)] = rng.below(2) as f64;
         }
         pts.push(p);
     }
@@ -650,8 +639,8 @@ fn random_integer_sets_match_exact_reference() {
     // Small integer boxes: many duplicates and exactly coplanar and collinear subsets.
     let mut rng = Rng(6);
     for case in 0..400 {
-        let side = 2 + (case % 4) as u64;
-        let n = 4 + rng.below(30) as usize;
+        let side = 2 + case % 4;
+        let n = 4 + rng.below(30);
         let pts: Vec<P3> = (0..n)
             .map(|_| [0, 1, 2].map(|_| rng.below(side) as i64))
             .collect();

@@ -6,6 +6,9 @@ use std::collections::HashSet;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+mod common;
+use common::Rng;
+
 use cagegen::io::{
     read_mesh, read_mesh_from_bytes, same_file, write_atomic, write_mesh, write_mesh_to,
     write_mesh_with, Faces, Format, IoError, IoErrorKind, PlyEncoding, WriteOptions,
@@ -49,23 +52,6 @@ impl TempDir {
 impl Drop for TempDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-/// Small deterministic generator (SplitMix64), so that failures reproduce.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
     }
 }
 
@@ -130,7 +116,7 @@ fn nasty_positions(rng: &mut Rng, n: usize) -> Vec<[f64; 3]> {
         let mut p = [0.0; 3];
         for c in &mut p {
             *c = loop {
-                let x = f64::from_bits(rng.next());
+                let x = f64::from_bits(rng.next_u64());
                 if x.is_finite() {
                     break x;
                 }
@@ -1066,7 +1052,7 @@ fn mutate(rng: &mut Rng, bytes: &mut Vec<u8>) {
     for _ in 0..1 + rng.below(4) {
         let len = bytes.len();
         match rng.below(6) {
-            0 if len > 0 => bytes[rng.below(len)] = rng.next() as u8,
+            0 if len > 0 => bytes[rng.below(len)] = rng.next_u64() as u8,
             1 if len > 0 => bytes[rng.below(len)] = INTERESTING[rng.below(INTERESTING.len())],
             2 => bytes.insert(
                 rng.below(len + 1),
@@ -1087,7 +1073,7 @@ fn mutate(rng: &mut Rng, bytes: &mut Vec<u8>) {
                 ][rng.below(4)];
                 bytes.splice(at..(at + big.len()).min(len), big.iter().copied());
             }
-            _ => bytes.push(rng.next() as u8),
+            _ => bytes.push(rng.next_u64() as u8),
         }
     }
 }
@@ -1128,7 +1114,7 @@ fn readers_never_panic_on_random_mutations_truncations_and_noise() {
     for _ in 0..3000 {
         let mut m = starts[rng.below(starts.len())].to_vec();
         for _ in 0..rng.below(300) {
-            m.push(rng.next() as u8);
+            m.push(rng.next_u64() as u8);
         }
         for format in formats {
             outcomes[read_mesh_from_bytes(&m, format).is_ok() as usize] += 1;
