@@ -338,20 +338,34 @@ impl Bvh {
                     }
                 }
             } else {
-                let (a, b) = (2 * k + 1, 2 * k + 2);
-                let (da, db) = (lower(&self.boxes[a]), lower(&self.boxes[b]));
-                // Push the farther child first so the nearer one is searched first.
-                let (near, far) = if da <= db {
-                    ((a, da), (b, db))
-                } else {
-                    ((b, db), (a, da))
-                };
-                stack[top] = far;
-                stack[top + 1] = near;
-                top += 2;
+                self.push_children(k, &lower, &mut stack, &mut top);
             }
         }
         best
+    }
+}
+
+impl Bvh {
+    /// For branch-and-bound searches: pushes the children of inner node `k` with their
+    /// `lower` bounds on a depth-first stack, the nearer one on top so it is searched first.
+    #[inline]
+    pub fn push_children(
+        &self,
+        k: usize,
+        lower: &impl Fn(&Aabb) -> f64,
+        stack: &mut [(usize, f64); 64],
+        top: &mut usize,
+    ) {
+        let (a, b) = (2 * k + 1, 2 * k + 2);
+        let (da, db) = (lower(&self.boxes[a]), lower(&self.boxes[b]));
+        let (near, far) = if da <= db {
+            ((a, da), (b, db))
+        } else {
+            ((b, db), (a, da))
+        };
+        stack[*top] = far;
+        stack[*top + 1] = near;
+        *top += 2;
     }
 }
 

@@ -229,16 +229,7 @@ impl MeshIndex {
                     bound = bound.min(d);
                 }
             } else {
-                let (a, c) = (2 * k + 1, 2 * k + 2);
-                let (la, lc) = (lower(self.bvh.node_box(a)), lower(self.bvh.node_box(c)));
-                let (near, far) = if la <= lc {
-                    ((a, la), (c, lc))
-                } else {
-                    ((c, lc), (a, la))
-                };
-                stack[top] = far;
-                stack[top + 1] = near;
-                top += 2;
+                self.bvh.push_children(k, &lower, &mut stack, &mut top);
             }
         }
         Some(bound)
