@@ -642,18 +642,20 @@ pub fn compare_topology(
 ) -> Vec<ComponentTopology> {
     let cf = facts(cage);
     let (ncomp, face_comp) = face_components(cage);
-    let parts: Vec<TriMesh> = (0..ncomp)
-        .map(|c| TriMesh {
-            positions: cage.positions.clone(),
-            triangles: cage
-                .triangles
-                .iter()
-                .zip(&face_comp)
-                .filter(|(_, &l)| l as usize == c)
-                .map(|(t, _)| *t)
-                .collect(),
-        })
-        .collect();
+    // Each component with its own vertices only, so the split is linear in the cage size.
+    let mut parts: Vec<TriMesh> = vec![TriMesh::default(); ncomp];
+    let mut local = vec![u32::MAX; cage.positions.len()];
+    for (t, &c) in cage.triangles.iter().zip(&face_comp) {
+        let part = &mut parts[c as usize];
+        let tri = t.map(|i| {
+            if local[i as usize] == u32::MAX {
+                local[i as usize] = part.positions.len() as u32;
+                part.positions.push(cage.positions[i as usize]);
+            }
+            local[i as usize]
+        });
+        part.triangles.push(tri);
+    }
     let winds: Vec<WindingIndex> = parts.iter().map(WindingIndex::new).collect();
     let mut held: Vec<Vec<usize>> = vec![Vec::new(); ncomp];
     for (m, &r) in index.representatives.iter().enumerate() {
