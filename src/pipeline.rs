@@ -103,8 +103,8 @@ pub struct CageOptions {
     /// Keep the voxel quads (for Catmull-Clark users) next to the triangles. Default value:
     /// false.
     pub quads: bool,
-    /// Simplify to exactly this many vertices (edge collapses that keep the cage valid), then
-    /// shrink toward the mesh. Default value: `None`.
+    /// Simplify to exactly this many vertices (edge collapses that keep the cage valid, then
+    /// a tightening toward the mesh). Default value: `None`.
     pub target_vertices: Option<usize>,
     /// Simplify to exactly this many triangles (even, since the cage is closed); converted to a
     /// vertex count with Euler's formula. Default value: `None`.
@@ -264,8 +264,6 @@ pub struct Timings {
     pub smooth: f64,
     /// Simplification to the target.
     pub simplify: f64,
-    /// Shrink after the simplification.
-    pub shrink: f64,
     /// Final validity check.
     pub check: f64,
     /// Everything.
@@ -338,10 +336,8 @@ pub struct SimplifyReport {
     pub target_vertices: usize,
     /// Vertices of the fine cage the simplification started from.
     pub start_vertices: usize,
-    /// The collapses.
+    /// The collapses and the tightening.
     pub stats: SimplifyStats,
-    /// The shrink after the simplification.
-    pub shrink: SmoothStats,
 }
 
 /// A cage and how it was made.
@@ -765,20 +761,7 @@ impl Finish<'_> {
         }
 
         let mut out = Vec::new();
-        for (target, mut positions, triangles) in snapshots {
-            let mut shrink = SmoothStats::default();
-            if target > 0 {
-                // The coarse cage follows the fine one; a constrained shrink with smoothing
-                // pulls it onto the mesh.
-                let clock = Instant::now();
-                (self.progress)("shrink");
-                let shrink_opts = SmoothOptions {
-                    shrink: 0.5,
-                    ..sopts
-                };
-                shrink = smooth(&mut positions, &triangles, self.index, &shrink_opts);
-                tm.shrink += clock.elapsed().as_secs_f64();
-            }
+        for (target, positions, triangles) in snapshots {
             let clock = Instant::now();
             (self.progress)("check");
             let cage_mesh =
@@ -833,7 +816,6 @@ impl Finish<'_> {
                         target_vertices: target,
                         start_vertices,
                         stats,
-                        shrink,
                     }),
                 },
                 quads: keep_quads.then(|| at.surface.quads.clone()),

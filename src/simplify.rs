@@ -2,17 +2,27 @@
 //!
 //! In: a valid cage (closed, outward, embedded, the margin away from the mesh, holding every
 //! part of it), the mesh's [`MeshIndex`] and a list of target vertex counts. Out: the cage
-//! simplified by edge collapses to each target in turn, every intermediate cage valid. Edges are
-//! taken in the order of the quadric error of Garland and Heckbert (SIGGRAPH 1997,
-//! doi:10.1145/258734.258849) at the best of a few candidate positions (the quadric optimum, the
-//! midpoint, either end, and the optimum pushed outward); a collapse is done only when it keeps
-//! the cage valid, by the same tests the smoothing uses: every changed face is non-degenerate,
-//! not flipped, the margin away from the mesh and clear of every other face, and the boxes
-//! swept by the changed faces hold no representative point of the mesh (so no part of the mesh
-//! can end up outside). The link condition (the two ends share exactly the two neighbours
-//! opposite the edge) keeps the surface a 2-manifold of the same genus, as in progressive hulls
-//! (Sander et al. 2000) and Nested Cages (Sacht et al. 2015), which collapse under similar
-//! constraints.
+//! simplified by edge collapses to each target in turn and tightened there, every intermediate
+//! cage valid. Edges are taken in the order of the quadric error of Garland and Heckbert
+//! (SIGGRAPH 1997, doi:10.1145/258734.258849) at the best of a few candidate positions (the
+//! quadric optimum, the midpoint, either end, and the optimum pushed outward), plus a term for
+//! how much farther from the mesh the new faces' centroids stand (weighted by their longest
+//! edge squared), evaluated lazily when an edge comes first since the quadric key bounds the
+//! cost from below. A collapse is done only when every changed face stays within a reach of
+//! the mesh (at its centroid, its new edges' midpoints and the new vertex; the reach starts at
+//! about a voxel and doubles whenever nothing else collapses, so the cage does not web across
+//! holes and between limbs early) and when it keeps the cage valid, by the same tests the
+//! smoothing uses: every changed face is non-degenerate, not flipped, the margin away from the
+//! mesh and clear of every other face, and the boxes swept by the changed faces hold no
+//! representative point of the mesh (so no part of the mesh can end up outside). The link
+//! condition (the two ends share exactly the two neighbours opposite the edge) keeps the
+//! surface a 2-manifold of the same genus, as in progressive hulls (Sander et al. 2000) and
+//! Nested Cages (Sacht et al. 2015, doi:10.1145/2816795.2818093), which collapse under similar
+//! constraints. At each target the cage is tightened: every vertex moves by the longest valid
+//! step toward its closest point on the mesh, against its normal (the steepest descent of the
+//! volume) or slanted in a cone around it (which slides along a face already at the margin),
+//! and edges are flipped where that lowers the volume, each move and flip under the same exact
+//! tests, in passes until nothing changes.
 
 use crate::check::bvh::{Aabb, Bvh};
 use crate::check::predicates::{tri_aabb, Tri};
@@ -30,6 +40,8 @@ pub struct SimplifyStats {
     pub refused: usize,
     /// Vertices at the end.
     pub vertices: usize,
+    /// Vertex moves toward the mesh done by the tightening at the targets.
+    pub moves: usize,
 }
 
 /// Errors of the simplification.
@@ -47,10 +59,20 @@ pub enum SimplifyError {
 
 /// Candidate collapses, cheapest first: (cost bits, u, v, version of u, version of v); an entry
 /// is stale when either version has moved on.
-type EdgeHeap = BinaryHeap<Reverse<(u64, u32, u32, u32, u32)>>;
+type EdgeHeap = BinaryHeap<Reverse<(u64, u32, u32, u32, u32, bool)>>;
 
 /// Largest valence a collapse may create.
 const MAX_VALENCE: usize = 10;
+
+/// Passes of the tightening over the vertices at each target.
+const TIGHTEN_PASSES: usize = 12;
+
+/// Weight of the distance term in the collapse cost (see `State::distance_cost`).
+const DIST_WEIGHT: f64 = 1.0;
+
+/// The first reach, in margins: about a voxel edge at the default margin, where the fine
+/// cage stands about half a voxel off the mesh.
+const FIRST_REACH: f64 = 20.0;
 
 /// Weight of the squared edge length in the collapse cost.
 const EDGE_WEIGHT: f64 = 0.05;
@@ -113,6 +135,14 @@ struct State<'a> {
     alive: usize,
     /// Whether collapses may place the vertex off the surface, outward.
     allow_outward: bool,
+    /// Farthest a changed face may come to stand from the mesh (absolute), raised each time
+    /// nothing collapses within it.
+    reach: f64,
+    /// The diagonal of the mesh's box: a reach beyond it bounds nothing.
+    diagonal: f64,
+    /// Edges refused by the validity tests alone, with the versions of their ends then: no
+    /// wider reach can help them while those versions hold.
+    dead: std::collections::HashMap<(u32, u32), (u32, u32)>,
 }
 
 /// Simplifies the cage (`positions`, `triangles`) to each of `targets` (vertex counts, in
@@ -139,10 +169,25 @@ pub fn simplify(
     }
     let mut targets: Vec<usize> = targets.to_vec();
     targets.sort_unstable_by(|a, b| b.cmp(a));
+    // Whether a collapse was done since every edge was last pushed.
+    let mut progressed = true;
     for &target in &targets {
         while st.alive > target {
-            let Some(Reverse((_, u, v, vu, vv))) = heap.pop() else {
+            let Some(Reverse((key, u, v, vu, vv, exact))) = heap.pop() else {
+                if progressed && st.reach < st.diagonal {
+                    // Nothing collapses within the reach: widen it and try every edge again.
+                    st.reach *= 2.0;
+                    progressed = false;
+                    st.push_all(&mut heap);
+                    continue;
+                }
                 if st.allow_outward {
+                    if st.reach < st.diagonal {
+                        st.reach *= 2.0;
+                        progressed = false;
+                        st.push_all(&mut heap);
+                        continue;
+                    }
                     return Err(SimplifyError::Stuck {
                         reached: st.alive,
                         target,
@@ -151,16 +196,9 @@ pub fn simplify(
                 // Nothing collapses on the surface any more: allow outward positions and
                 // try every edge again.
                 st.allow_outward = true;
-                for (f, t) in st.tris.iter().enumerate() {
-                    if st.face_alive[f] {
-                        for k in 0..3 {
-                            let (a, b) = (t[k], t[(k + 1) % 3]);
-                            if a < b {
-                                st.push_edge(&mut heap, a, b);
-                            }
-                        }
-                    }
-                }
+                // New candidates: what the tests refused may pass now.
+                st.dead.clear();
+                st.push_all(&mut heap);
                 continue;
             };
             let (u, v) = (u as usize, v as usize);
@@ -171,9 +209,20 @@ pub fn simplify(
             {
                 continue;
             }
+            if !exact {
+                // The key left out the distance to the mesh, so it is a lower bound: settle
+                // the true cost now, and go on only if it still comes first.
+                let cost = f64::from_bits(key) + st.distance_cost(u, v);
+                let bits = cost.max(0.0).to_bits();
+                if heap.peek().is_some_and(|Reverse(e)| e.0 < bits) {
+                    heap.push(Reverse((bits, u as u32, v as u32, vu, vv, true)));
+                    continue;
+                }
+            }
             match st.try_collapse(u, v) {
                 Some(keep) => {
                     stats.collapses += 1;
+                    progressed = true;
                     // Costs changed on the edges of the merged vertex, and the refusals of the
                     // edges one ring out may no longer hold.
                     let ring = st.neighbours(keep);
@@ -190,6 +239,7 @@ pub fn simplify(
                 None => stats.refused += 1,
             }
         }
+        stats.moves += st.tighten(TIGHTEN_PASSES);
         let (p, t) = st.compact();
         at_target(target, p, t);
     }
@@ -236,7 +286,47 @@ impl<'a> State<'a> {
             need: margin * (1.0 + 1e-9),
             alive,
             allow_outward: false,
+            reach: FIRST_REACH * margin,
+            diagonal: (index.bounds.max - index.bounds.min).length(),
+            dead: std::collections::HashMap::new(),
         }
+    }
+
+    fn push_all(&self, heap: &mut EdgeHeap) {
+        for (f, t) in self.tris.iter().enumerate() {
+            if self.face_alive[f] {
+                for k in 0..3 {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    let alive = self.dead.get(&(a, b))
+                        != Some(&(self.version[a as usize], self.version[b as usize]));
+                    if a < b && alive {
+                        self.push_edge(heap, a, b);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Whether every changed face stays within the reach of the mesh after the collapse of
+    /// (`u`, `v`) to `p`, measured at the new vertex, the faces' centroids and the midpoints of
+    /// their new edges.
+    fn within_reach(&self, u: usize, v: usize, p: DVec3, changed: &[u32], on_edge: &[u32]) -> bool {
+        let near = |x: DVec3| self.index.within(x, self.reach);
+        if !near(p) {
+            return false;
+        }
+        for &f in changed {
+            if on_edge.contains(&f) {
+                continue;
+            }
+            let (t, c) = self.new_face(f, u, v, p);
+            let k = t.iter().position(|&i| i as usize == u).unwrap_or(0);
+            let (a, b) = (c[(k + 1) % 3], c[(k + 2) % 3]);
+            if !near((p + a + b) / 3.0) || !near((p + a) * 0.5) || !near((p + b) * 0.5) {
+                return false;
+            }
+        }
+        true
     }
 
     fn neighbours(&self, v: usize) -> Vec<u32> {
@@ -300,7 +390,44 @@ impl<'a> State<'a> {
             v,
             self.version[u as usize],
             self.version[v as usize],
+            false,
         )));
+    }
+
+    /// The part of the collapse cost of edge (`u`, `v`) the quadric does not see: the squared
+    /// distance from the merged vertex to the mesh, weighted by the area around it as the
+    /// quadric's planes are. It keeps the cage from leaving the mesh where the fine cage's
+    /// planes say nothing, as across a hole.
+    fn distance_cost(&self, u: usize, v: usize) -> f64 {
+        let Some(&p) = self.candidates(u, v).first() else {
+            return f64::INFINITY;
+        };
+        let mut faces: Vec<u32> = self.vertex_faces[u].clone();
+        faces.extend(self.vertex_faces[v].iter().copied());
+        faces.sort_unstable();
+        faces.dedup();
+        // The centroids are close together: each query starts from the last one's face.
+        let mut hint = None;
+        let mut term = |c: &Tri| {
+            let longest = (c[1] - c[0])
+                .length_squared()
+                .max((c[2] - c[1]).length_squared())
+                .max((c[0] - c[2]).length_squared());
+            let d = self
+                .index
+                .distance_with_hint((c[0] + c[1] + c[2]) / 3.0, &mut hint);
+            longest * d * d
+        };
+        let (mut before, mut after) = (0.0, 0.0);
+        for &f in &faces {
+            let t = self.tris[f as usize];
+            before += term(&t.map(|i| self.pos[i as usize]));
+            if t.contains(&(u as u32)) && t.contains(&(v as u32)) {
+                continue;
+            }
+            after += term(&self.new_face(f, u, v, p).1);
+        }
+        DIST_WEIGHT * (after - before).max(0.0)
     }
 
     /// Collapses `v` into `u` (or the other way) at the first candidate position that keeps the
@@ -333,11 +460,22 @@ impl<'a> State<'a> {
         changed.extend(self.vertex_faces[v].iter().copied());
         changed.sort_unstable();
         changed.dedup();
+        let mut beyond_reach = false;
         for p in self.candidates(u, v) {
+            if !self.within_reach(u, v, p, &changed, &on_edge) {
+                beyond_reach = true;
+                continue;
+            }
             if self.collapse_is_valid(u, v, p, &changed, &on_edge) {
                 self.apply(u, v, p, &changed, &on_edge);
                 return Some(u);
             }
+        }
+        if !beyond_reach {
+            // Refused by the tests alone: a wider reach changes nothing until the
+            // neighbourhood does.
+            self.dead
+                .insert((u as u32, v as u32), (self.version[u], self.version[v]));
         }
         None
     }
@@ -455,6 +593,233 @@ impl<'a> State<'a> {
             }
             self.bvh.update_item(f, &self.slots, &self.boxes);
         }
+    }
+
+    /// Moves vertex `u` to `p` when every face around it passes the collapse tests (the same
+    /// exact tests, the vertex standing for both ends of the edge).
+    fn try_move(&mut self, u: usize, p: DVec3) -> bool {
+        let changed = self.vertex_faces[u].clone();
+        if !self.collapse_is_valid(u, u, p, &changed, &[]) {
+            return false;
+        }
+        self.pos[u] = p;
+        for &f in &changed {
+            let c: Tri = self.tris[f as usize].map(|i| self.pos[i as usize]);
+            self.boxes[f as usize] = tri_aabb(&c);
+            self.bvh.update_item(f, &self.slots, &self.boxes);
+        }
+        true
+    }
+
+    /// Tightens the cage over up to `passes` passes, each moving every vertex as far inward
+    /// as the exact tests let it and then flipping every edge whose flip lowers the volume and
+    /// keeps the cage valid; returns the moves and flips done.
+    fn tighten(&mut self, passes: usize) -> usize {
+        let mut done = 0;
+        // Only vertices whose neighbourhood changed in the last pass can move now, and only
+        // edges at such vertices flip.
+        let mut active: Vec<bool> = self.vertex_alive.clone();
+        for _ in 0..passes {
+            let mut next = vec![false; self.pos.len()];
+            let mut changed = 0;
+            for u in 0..self.pos.len() {
+                if active[u] && self.vertex_alive[u] && self.move_inward(u) {
+                    changed += 1;
+                    next[u] = true;
+                    for w in self.neighbours(u) {
+                        next[w as usize] = true;
+                    }
+                }
+            }
+            for (a, n) in active.iter_mut().zip(&next) {
+                *a |= *n;
+            }
+            changed += self.flip_pass(&active, &mut next);
+            done += changed;
+            if changed == 0 {
+                break;
+            }
+            active = next;
+        }
+        done
+    }
+
+    /// Moves vertex `u` to lower the volume (or, first, toward its closest point on the mesh)
+    /// by the longest valid step along one of a few directions: toward the mesh, against the
+    /// area-weighted normal (the steepest descent of the volume, which is linear in one vertex)
+    /// and around it in a cone, since a step straight in is blocked as soon as one incident
+    /// face touches the margin while a slanted one may slide along it.
+    fn move_inward(&mut self, u: usize) -> bool {
+        let gap = 2.0 * self.need;
+        let x = self.pos[u];
+        let Some((c, d)) = self.index.closest_point(x) else {
+            return false;
+        };
+        if d <= 2.0 * gap {
+            return false;
+        }
+        let mut g = DVec3::ZERO;
+        for &f in &self.vertex_faces[u] {
+            let [a, b, cc] = self.tris[f as usize].map(|i| self.pos[i as usize]);
+            g += (b - a).cross(cc - a);
+        }
+        let n = g.normalize_or_zero();
+        if n == DVec3::ZERO {
+            return false;
+        }
+        let len = d - gap;
+        let mut dirs: Vec<DVec3> = Vec::with_capacity(14);
+        let toward = (c - x) / d;
+        if toward.dot(n) < 0.0 {
+            dirs.push(toward);
+        }
+        dirs.push(-n);
+        let t1 = n.any_orthonormal_vector();
+        let t2 = n.cross(t1);
+        // Two rings of six, at 45 and 75 degrees from straight in.
+        for deg in [45.0f64, 75.0] {
+            let (sin_t, cos_t) = deg.to_radians().sin_cos();
+            for k in 0..6 {
+                let phi = std::f64::consts::PI * k as f64 / 3.0;
+                dirs.push(-n * cos_t + (t1 * phi.cos() + t2 * phi.sin()) * sin_t);
+            }
+        }
+        for dir in dirs {
+            let mut t = len;
+            for _ in 0..4 {
+                if self.try_move(u, x + dir * t) {
+                    return true;
+                }
+                t *= 0.5;
+            }
+        }
+        false
+    }
+
+    /// One pass of volume-lowering edge flips; returns the flips done.
+    /// The edges tried are those with an end in `active`; the ends of a flipped edge and its
+    /// two opposite vertices are marked in `touched`.
+    fn flip_pass(&mut self, active: &[bool], touched: &mut [bool]) -> usize {
+        let mut flips = 0;
+        for f in 0..self.tris.len() {
+            if !self.face_alive[f] {
+                continue;
+            }
+            for k in 0..3 {
+                let t = self.tris[f];
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if a < b
+                    && (active[a as usize] || active[b as usize])
+                    && self.try_flip(f as u32, a, b)
+                {
+                    flips += 1;
+                    for x in self.tris[f] {
+                        touched[x as usize] = true;
+                    }
+                    touched[a as usize] = true;
+                    touched[b as usize] = true;
+                    break;
+                }
+            }
+        }
+        flips
+    }
+
+    /// Flips edge (`a`, `b`) of face `f` when that lowers the volume and the two new faces pass
+    /// the tests of a collapse.
+    fn try_flip(&mut self, f: u32, a: u32, b: u32) -> bool {
+        let Some(&g) = self.vertex_faces[a as usize]
+            .iter()
+            .find(|&&g| g != f && self.tris[g as usize].contains(&b))
+        else {
+            return false;
+        };
+        let third = |t: [u32; 3]| t.into_iter().find(|&x| x != a && x != b);
+        let (Some(c), Some(d)) = (third(self.tris[f as usize]), third(self.tris[g as usize]))
+        else {
+            return false;
+        };
+        // f is (a, b, c) up to rotation, g is (b, a, d); the flip gives (a, d, c) and (d, b, c).
+        if self.vertex_faces[a as usize].len() <= 3
+            || self.vertex_faces[b as usize].len() <= 3
+            || self.neighbours(c as usize).contains(&d)
+            || self.vertex_faces[c as usize].len() >= MAX_VALENCE
+            || self.vertex_faces[d as usize].len() >= MAX_VALENCE
+        {
+            return false;
+        }
+        let p = |i: u32| self.pos[i as usize];
+        let vol = |t: [u32; 3]| p(t[0]).dot(p(t[1]).cross(p(t[2])));
+        let (nf, ng) = ([a, d, c], [d, b, c]);
+        let before = vol(self.tris[f as usize]) + vol(self.tris[g as usize]);
+        let after = vol(nf) + vol(ng);
+        let scale = [a, b, c, d]
+            .map(|i| p(i).length())
+            .iter()
+            .fold(0.0f64, |m, &l| m.max(l));
+        // Only a real decrease, well above the rounding of the sums.
+        if before - after <= 1e-9 * scale * scale * scale {
+            return false;
+        }
+        let old_f: Tri = self.tris[f as usize].map(p);
+        let old_g: Tri = self.tris[g as usize].map(p);
+        let n0 = (old_f[1] - old_f[0]).cross(old_f[2] - old_f[0])
+            + (old_g[1] - old_g[0]).cross(old_g[2] - old_g[0]);
+        let swept = tri_aabb(&old_f).union(tri_aabb(&old_g));
+        if self.index.box_holds_representative(&swept) {
+            return false;
+        }
+        let news = [(nf, nf.map(p)), (ng, ng.map(p))];
+        for (_, cr) in &news {
+            let n = (cr[1] - cr[0]).cross(cr[2] - cr[0]);
+            let longest = (cr[1] - cr[0])
+                .length_squared()
+                .max((cr[2] - cr[1]).length_squared())
+                .max((cr[0] - cr[2]).length_squared());
+            if n.dot(n0) <= 0.0 || n.length() <= 1e-3 * longest {
+                return false;
+            }
+        }
+        let mut changed = [f, g];
+        changed.sort_unstable();
+        for (t, cr) in &news {
+            if !self.index.clear_of(cr, self.need) {
+                return false;
+            }
+            let mut ok = true;
+            self.bvh.visit_overlapping(&tri_aabb(cr), |h| {
+                if !self.face_alive[h as usize] || changed.contains(&h) {
+                    return true;
+                }
+                let ht = self.tris[h as usize];
+                let hc: Tri = ht.map(p);
+                if faces_meet_with(*t, cr, ht, &hc) {
+                    ok = false;
+                }
+                ok
+            });
+            if !ok {
+                return false;
+            }
+        }
+        if faces_meet_with(news[0].0, &news[0].1, news[1].0, &news[1].1) {
+            return false;
+        }
+        self.tris[f as usize] = nf;
+        self.tris[g as usize] = ng;
+        self.vertex_faces[a as usize].retain(|&h| h != g);
+        self.vertex_faces[b as usize].retain(|&h| h != f);
+        for (v, h) in [(c, g), (d, f)] {
+            let vf = &mut self.vertex_faces[v as usize];
+            vf.push(h);
+            vf.sort_unstable();
+        }
+        for h in changed {
+            let cr: Tri = self.tris[h as usize].map(p);
+            self.boxes[h as usize] = tri_aabb(&cr);
+            self.bvh.update_item(h, &self.slots, &self.boxes);
+        }
+        true
     }
 
     fn compact(&self) -> (Vec<DVec3>, Vec<[u32; 3]>) {

@@ -74,3 +74,82 @@ fn impossible_targets_are_clear_errors() {
         ));
     }
 }
+
+/// At about 500 faces the cages come close to what Nested Cages (Sacht et al. 2015) reaches on
+/// the same meshes (volume ratios 1.04 and 1.05, Hausdorff distances within 0.8-2.9% of the box
+/// diagonal): the volume ratio within 0.1 of it and the Hausdorff distance, cage to mesh,
+/// within 4% of the diagonal. The check that measures them is run independently of the
+/// pipeline's own.
+#[test]
+fn cages_of_500_faces_are_tight() {
+    let Some(dir) = common::shared_meshes() else {
+        return;
+    };
+    for (file, nested_cages, hausdorff) in [("torus.STL", 1.04, 0.03), ("fandisk.obj", 1.05, 0.04)]
+    {
+        let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
+        let opts = CageOptions::default()
+            .with_homeomorphic(true)
+            .with_target_vertices(250);
+        let c = cage(&mesh, &opts).unwrap();
+        let r = check(
+            &mesh,
+            &c.mesh,
+            &CheckOptions::default()
+                .with_margin(c.report.margin)
+                .with_hull(false),
+        );
+        assert!(r.valid, "{file}: {:?}", r.reasons);
+        let t = r.tightness;
+        let ratio = t.volume_ratio.unwrap();
+        assert!(ratio <= nested_cages + 0.1, "{file}: volume ratio {ratio}");
+        assert!(
+            t.hausdorff <= hausdorff,
+            "{file}: Hausdorff {}",
+            t.hausdorff
+        );
+    }
+}
+
+/// The torus's hole stays open: every point of the disc of half the hole's radius about the
+/// axis, in the middle plane, is outside the cage. Collapses that web across the hole used to
+/// close it down to a thin prism around the axis.
+#[test]
+fn the_torus_cage_keeps_its_tunnel_open() {
+    let Some(dir) = common::shared_meshes() else {
+        return;
+    };
+    let mesh = cagegen::io::read_mesh(&dir.join("torus.STL")).unwrap();
+    let opts = CageOptions::default()
+        .with_homeomorphic(true)
+        .with_target_vertices(250);
+    let c = cage(&mesh, &opts).unwrap();
+    assert!(c.report.check.valid);
+    // The torus lies about the z axis; its hole's radius is the smallest distance from the
+    // axis to a mesh vertex near the middle plane.
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for p in &mesh.positions {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let centre: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
+    let thickness = hi[2] - lo[2];
+    let hole = mesh
+        .positions
+        .iter()
+        .filter(|p| (p[2] - centre[2]).abs() < 0.05 * thickness)
+        .map(|p| (p[0] - centre[0]).hypot(p[1] - centre[1]))
+        .fold(f64::INFINITY, f64::min);
+    assert!(hole > 0.1 * thickness, "no hole found: {hole}");
+    let w = cagegen::check::winding::WindingIndex::new(&c.mesh);
+    for i in 0..=8 {
+        let r = 0.5 * hole * i as f64 / 8.0;
+        for j in 0..16 {
+            let a = std::f64::consts::TAU * j as f64 / 16.0;
+            let q = glam::DVec3::new(centre[0] + r * a.cos(), centre[1] + r * a.sin(), centre[2]);
+            assert_eq!(w.winding_integer(q), 0, "{q} is inside the cage");
+        }
+    }
+}

@@ -227,6 +227,16 @@ impl MeshIndex {
             .visit_overlapping(b, |i| !b.contains(self.representatives[i as usize]))
     }
 
+    /// Whether some mesh face comes within `r` of `p` (closed). Cheaper than
+    /// [`MeshIndex::closest_point`]: the search stops at the first face found.
+    pub fn within(&self, p: DVec3, r: f64) -> bool {
+        let r2 = r * r;
+        !self.bvh.visit(
+            |b| b.distance_squared(p) <= r2,
+            |i| point_triangle_distance2(p, &self.tris[i as usize]) > r2,
+        )
+    }
+
     /// Distance from `p` to the mesh and the nearest point.
     pub fn closest_point(&self, p: DVec3) -> Option<(DVec3, f64)> {
         let (i, d2) = self
