@@ -1,28 +1,27 @@
 //! Enclosure-preserving simplification to an exact vertex count (METHOD.md section 8).
 //!
-//! In: a valid cage (closed, outward, embedded, the margin away from the mesh, holding every
-//! part of it), the mesh's [`MeshIndex`] and a list of target vertex counts. Out: the cage
-//! simplified by edge collapses to each target in turn and tightened there, every intermediate
-//! cage valid. Edges are taken in the order of the quadric error of Garland and Heckbert
-//! (SIGGRAPH 1997, doi:10.1145/258734.258849) at the best of a few candidate positions (the
-//! quadric optimum, the midpoint, either end, and the optimum pushed outward), plus a term for
-//! how much farther from the mesh the new faces' centroids stand (weighted by their longest
-//! edge squared), evaluated lazily when an edge comes first since the quadric key bounds the
-//! cost from below. A collapse is done only when every changed face stays within a reach of
-//! the mesh (at its centroid, its new edges' midpoints and the new vertex; the reach starts at
-//! about a voxel and doubles whenever nothing else collapses, so the cage does not web across
-//! holes and between limbs early) and when it keeps the cage valid, by the same tests the
-//! smoothing uses: every changed face is non-degenerate, not flipped, the margin away from the
-//! mesh and clear of every other face, and the boxes swept by the changed faces hold no
-//! representative point of the mesh (so no part of the mesh can end up outside). The link
-//! condition (the two ends share exactly the two neighbours opposite the edge) keeps the
-//! surface a 2-manifold of the same genus, as in progressive hulls (Sander et al. 2000) and
-//! Nested Cages (Sacht et al. 2015, doi:10.1145/2816795.2818093), which collapse under similar
-//! constraints. At each target the cage is tightened: every vertex moves by the longest valid
-//! step toward its closest point on the mesh, against its normal (the steepest descent of the
-//! volume) or slanted in a cone around it (which slides along a face already at the margin),
-//! and edges are flipped where that lowers the volume, each move and flip under the same exact
-//! tests, in passes until nothing changes.
+//! In: a valid cage (closed, outward, embedded, the margin away from the mesh, holding every part
+//! of it), the mesh's [`MeshIndex`] and a list of target vertex counts. Out: the cage simplified by
+//! edge collapses to each target in turn and tightened there, every intermediate cage valid. Edges
+//! are taken in the order of the quadric error of Garland and Heckbert (SIGGRAPH 1997,
+//! doi:10.1145/258734.258849) at the best of a few candidate positions (the quadric optimum, the
+//! midpoint, either end, and the optimum pushed outward), plus a term for how much farther from the
+//! mesh the new faces' centroids stand (weighted by their longest edge squared), evaluated lazily
+//! when an edge comes first since the quadric key bounds the cost from below. A collapse is done
+//! only when every changed face stays within a reach of the mesh (at its centroid, its new edges'
+//! midpoints and the new vertex; the reach starts at about a voxel and grows by half whenever
+//! nothing else collapses, so the cage does not web across holes and between limbs early) and when
+//! it keeps the cage valid, by the same tests the smoothing uses: every changed face is
+//! non-degenerate, not flipped, the margin away from the mesh and clear of every other face, and
+//! the boxes swept by the changed faces hold no representative point of the mesh (so no part of the
+//! mesh can end up outside). The link condition (the two ends share exactly the two neighbours
+//! opposite the edge) keeps the surface a 2-manifold of the same genus, as in progressive hulls
+//! (Sander et al. 2000) and Nested Cages (Sacht et al. 2015, doi:10.1145/2816795.2818093), which
+//! collapse under similar constraints. At each target the cage is tightened: every vertex moves by
+//! the longest valid step toward its closest point on the mesh, against its normal (the steepest
+//! descent of the volume) or slanted in a cone around it (which slides along a face already at the
+//! margin), and edges are flipped where that lowers the volume, each move and flip under the same
+//! exact tests, in passes until nothing changes.
 
 use crate::check::bvh::{Aabb, Bvh};
 use crate::check::predicates::{tri_aabb, Tri};
@@ -73,6 +72,10 @@ const DIST_WEIGHT: f64 = 1.0;
 /// The first reach, in margins: about a voxel edge at the default margin, where the fine
 /// cage stands about half a voxel off the mesh.
 const FIRST_REACH: f64 = 20.0;
+
+/// Factor the reach grows by when nothing collapses within it: slower growth keeps the cage
+/// closer (volume ratios 0.02-0.04 lower on the animals than doubling) for a few more rounds.
+const REACH_GROWTH: f64 = 1.5;
 
 /// Weight of the squared edge length in the collapse cost.
 const EDGE_WEIGHT: f64 = 0.05;
@@ -135,8 +138,8 @@ struct State<'a> {
     alive: usize,
     /// Whether collapses may place the vertex off the surface, outward.
     allow_outward: bool,
-    /// Farthest a changed face may come to stand from the mesh (absolute), raised each time
-    /// nothing collapses within it.
+    /// Farthest a changed face may come to stand from the mesh (absolute), raised by
+    /// [`REACH_GROWTH`] each time nothing collapses within it.
     reach: f64,
     /// The diagonal of the mesh's box: a reach beyond it bounds nothing.
     diagonal: f64,
@@ -176,14 +179,14 @@ pub fn simplify(
             let Some(Reverse((key, u, v, vu, vv, exact))) = heap.pop() else {
                 if progressed && st.reach < st.diagonal {
                     // Nothing collapses within the reach: widen it and try every edge again.
-                    st.reach *= 2.0;
+                    st.reach *= REACH_GROWTH;
                     progressed = false;
                     st.push_all(&mut heap);
                     continue;
                 }
                 if st.allow_outward {
                     if st.reach < st.diagonal {
-                        st.reach *= 2.0;
+                        st.reach *= REACH_GROWTH;
                         progressed = false;
                         st.push_all(&mut heap);
                         continue;
