@@ -21,7 +21,9 @@
 //! the longest valid step toward its closest point on the mesh, against its normal (the steepest
 //! descent of the volume) or slanted in a cone around it (which slides along a face already at the
 //! margin), and edges are flipped where that lowers the volume, each move and flip under the same
-//! exact tests, in passes until nothing changes.
+//! exact tests, in passes until nothing changes; then a few rounds of tangential relaxation (each
+//! vertex toward its neighbours' centroid in its tangent plane, under the same tests) evening out
+//! the triangles, each followed by the tightening again.
 
 use crate::check::bvh::{Aabb, Bvh};
 use crate::check::predicates::{tri_aabb, Tri};
@@ -65,6 +67,14 @@ const MAX_VALENCE: usize = 10;
 
 /// Passes of the tightening over the vertices at each target.
 const TIGHTEN_PASSES: usize = 12;
+
+/// Halvings of the step a tightening move tries along each direction, after the full step:
+/// more were no tighter once the relaxation runs, and slower.
+const TIGHTEN_HALVINGS: usize = 2;
+
+/// Rounds of tangential relaxation, each followed by a tightening, at each target: the
+/// volume ratios settle after about five (0.01-0.015 lower than without).
+const RELAX_ROUNDS: usize = 5;
 
 /// Weight of the distance term in the collapse cost (see `State::distance_cost`).
 const DIST_WEIGHT: f64 = 1.0;
@@ -243,6 +253,14 @@ pub fn simplify(
             }
         }
         stats.moves += st.tighten(TIGHTEN_PASSES);
+        // Relaxing evens out the triangles, which frees moves the tightening could not make.
+        for _ in 0..RELAX_ROUNDS {
+            let moved = st.relax();
+            if moved == 0 {
+                break;
+            }
+            stats.moves += moved + st.tighten(TIGHTEN_PASSES);
+        }
         let (p, t) = st.compact();
         at_target(target, p, t);
     }
@@ -689,7 +707,7 @@ impl<'a> State<'a> {
         }
         for dir in dirs {
             let mut t = len;
-            for _ in 0..4 {
+            for _ in 0..=TIGHTEN_HALVINGS {
                 if self.try_move(u, x + dir * t) {
                     return true;
                 }
@@ -697,6 +715,36 @@ impl<'a> State<'a> {
             }
         }
         false
+    }
+
+    /// Tangential relaxation: every vertex moves toward the centroid of its neighbours within
+    /// its tangent plane (the full step or half of it), under the same exact tests, so that the
+    /// triangles even out and vertices drift toward where the cage needs them; returns the
+    /// moves done.
+    fn relax(&mut self) -> usize {
+        let mut done = 0;
+        for u in 0..self.pos.len() {
+            if !self.vertex_alive[u] {
+                continue;
+            }
+            let x = self.pos[u];
+            let mut g = DVec3::ZERO;
+            for &f in &self.vertex_faces[u] {
+                let [a, b, cc] = self.tris[f as usize].map(|i| self.pos[i as usize]);
+                g += (b - a).cross(cc - a);
+            }
+            let n = g.normalize_or_zero();
+            let nb = self.neighbours(u);
+            if n == DVec3::ZERO || nb.is_empty() {
+                continue;
+            }
+            let c = nb.iter().map(|&w| self.pos[w as usize]).sum::<DVec3>() / nb.len() as f64;
+            let d = (c - x) - n * n.dot(c - x);
+            if self.try_move(u, x + d) || self.try_move(u, x + d * 0.5) {
+                done += 1;
+            }
+        }
+        done
     }
 
     /// One pass of volume-lowering edge flips; returns the flips done.
