@@ -26,7 +26,7 @@
 //! the triangles, each followed by the tightening again.
 
 use crate::check::bvh::{Aabb, Bvh};
-use crate::check::predicates::{tri_aabb, Tri};
+use crate::check::predicates::{not_flipped_nor_sliver, tri_aabb, Tri};
 use crate::check::{faces_meet_with, MeshIndex};
 use glam::{DMat3, DVec3};
 use std::cmp::Reverse;
@@ -534,13 +534,8 @@ impl<'a> State<'a> {
                 continue;
             }
             let (t, c) = self.new_face(f, u, v, p);
-            let n = (c[1] - c[0]).cross(c[2] - c[0]);
             let n0 = (old[1] - old[0]).cross(old[2] - old[0]);
-            let longest = (c[1] - c[0])
-                .length_squared()
-                .max((c[2] - c[1]).length_squared())
-                .max((c[0] - c[2]).length_squared());
-            if n.dot(n0) <= 0.0 || n.length() <= 1e-3 * longest {
+            if !not_flipped_nor_sliver(&c, n0, 1e-3) {
                 return false;
             }
             if self
@@ -821,15 +816,11 @@ impl<'a> State<'a> {
             return false;
         }
         let news = [(nf, nf.map(p)), (ng, ng.map(p))];
-        for (_, cr) in &news {
-            let n = (cr[1] - cr[0]).cross(cr[2] - cr[0]);
-            let longest = (cr[1] - cr[0])
-                .length_squared()
-                .max((cr[2] - cr[1]).length_squared())
-                .max((cr[0] - cr[2]).length_squared());
-            if n.dot(n0) <= 0.0 || n.length() <= 1e-3 * longest {
-                return false;
-            }
+        if news
+            .iter()
+            .any(|(_, cr)| !not_flipped_nor_sliver(cr, n0, 1e-3))
+        {
+            return false;
         }
         let mut changed = [f, g];
         changed.sort_unstable();

@@ -15,7 +15,7 @@
 //! This replaces the paper's tri-value gradient bending (eq. 6), which only watches the vertices.
 
 use crate::check::bvh::{Aabb, Bvh};
-use crate::check::predicates::{tri_aabb, Tri};
+use crate::check::predicates::{not_flipped_nor_sliver, tri_aabb, Tri};
 use crate::check::{faces_meet_with, MeshIndex};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -313,15 +313,9 @@ impl FaceCheck<'_> {
         if a == a0 {
             return Ok(clearance);
         }
-        let n = (a[1] - a[0]).cross(a[2] - a[0]);
+        // Not flipped, and no sliver (an angle of about 1e-4 radians).
         let n0 = (a0[1] - a0[0]).cross(a0[2] - a0[0]);
-        let longest = (a[1] - a[0])
-            .length_squared()
-            .max((a[2] - a[1]).length_squared())
-            .max((a[0] - a[2]).length_squared());
-        // Not flipped, and no sliver: the area must stay above a tiny fraction of the longest
-        // edge squared (an angle of about 1e-4 radians).
-        if n.dot(n0) <= 0.0 || n.length() <= 1e-4 * longest {
+        if !not_flipped_nor_sliver(&a, n0, 1e-4) {
             return Err(());
         }
         let swept = tri_aabb(&a).union(tri_aabb(&a0));

@@ -73,6 +73,19 @@ pub fn coplanar_point_in_triangle(p: DVec3, t: &Tri) -> bool {
     }
 }
 
+/// Whether triangle `t` still faces the way of the normal `n0` (the cross product of an
+/// earlier position) and is no sliver: twice its area exceeds `min_ratio` times its longest edge
+/// squared (about the smallest angle, in radians). The moves of the smoothing and the
+/// simplification keep it; a float test, since it only refuses moves.
+pub fn not_flipped_nor_sliver(t: &Tri, n0: DVec3, min_ratio: f64) -> bool {
+    let n = (t[1] - t[0]).cross(t[2] - t[0]);
+    let longest = (t[1] - t[0])
+        .length_squared()
+        .max((t[2] - t[1]).length_squared())
+        .max((t[0] - t[2]).length_squared());
+    n.dot(n0) > 0.0 && n.length() > min_ratio * longest
+}
+
 /// Whether the three points are exactly collinear (or coincide).
 pub fn is_degenerate(t: &Tri) -> bool {
     nondegenerate_axis(t).is_none()
