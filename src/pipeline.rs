@@ -709,7 +709,6 @@ impl Finish<'_> {
             margin,
             tolerance: 1e-4 * at.grid.voxel,
             clearance_cap: at.grid.voxel,
-            shrink: 0.0,
         };
         let smoothing = smooth(&mut at.positions, &at.triangles, self.index, &sopts);
         tm.smooth = clock.elapsed().as_secs_f64();

@@ -36,10 +36,6 @@ pub struct SmoothOptions {
     /// How far beyond twice the margin the distance queries look, absolute; larger values
     /// make fewer but slower queries. Default value: 0 (set it to about a voxel edge).
     pub clearance_cap: f64,
-    /// Pull toward the mesh: each step also moves a vertex this fraction of the way toward its
-    /// closest point on the mesh, stopping short by twice the margin (a constrained shrink that
-    /// makes the cage tighter). Default value: 0.
-    pub shrink: f64,
 }
 
 impl Default for SmoothOptions {
@@ -50,7 +46,6 @@ impl Default for SmoothOptions {
             margin: 0.0,
             tolerance: 0.0,
             clearance_cap: 0.0,
-            shrink: 0.0,
         }
     }
 }
@@ -129,18 +124,7 @@ pub fn smooth(
         let old: Vec<DVec3> = positions.to_vec();
         let step: Vec<DVec3> = (0..nv)
             .into_par_iter()
-            .map(|v| {
-                let mut d = laplacian(&old, triangles, inc.of(v), v as u32) * opts.step;
-                if opts.shrink > 0.0 {
-                    if let Some((c, dist)) = index.closest_point(old[v]) {
-                        let room = dist - 2.0 * opts.margin;
-                        if room > 0.0 && dist > 0.0 {
-                            d += (c - old[v]) / dist * (room * opts.shrink);
-                        }
-                    }
-                }
-                d
-            })
+            .map(|v| laplacian(&old, triangles, inc.of(v), v as u32) * opts.step)
             .collect();
         let mut new: Vec<DVec3> = old.iter().zip(&step).map(|(p, s)| *p + *s).collect();
         let mut moving: Vec<bool> = step
