@@ -32,6 +32,8 @@
 //! Each property runs a bounded number of cases (a second or two in release mode); a failure is
 //! saved in `tests/predicates_prop.proptest-regressions` and replayed first.
 
+mod common;
+
 use cagegen::check::predicates::{
     point_triangle_distance2, seg_seg_intersect, seg_tri_intersect, segment_segment_distance2,
     tri_box_overlap, tri_tri_distance, tri_tri_intersect, tri_tri_intersect_shared_vertex,
@@ -837,74 +839,18 @@ proptest! {
 /// An icosahedron subdivided `levels` times, pushed to the sphere of radius `2^20` and rounded
 /// to integers, outward; every face is checked to face away from the centre (star-shaped).
 fn integer_icosphere(levels: usize) -> (Vec<I3>, Vec<[u32; 3]>) {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut v: Vec<DVec3> = [
-        [-1.0, t, 0.0],
-        [1.0, t, 0.0],
-        [-1.0, -t, 0.0],
-        [1.0, -t, 0.0],
-        [0.0, -1.0, t],
-        [0.0, 1.0, t],
-        [0.0, -1.0, -t],
-        [0.0, 1.0, -t],
-        [t, 0.0, -1.0],
-        [t, 0.0, 1.0],
-        [-t, 0.0, -1.0],
-        [-t, 0.0, 1.0],
-    ]
-    .map(|p| DVec3::from(p).normalize())
-    .to_vec();
-    let mut f: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..levels {
-        let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut next = Vec::new();
-        for t in &f {
-            let mut m = [0u32; 3];
-            for k in 0..3 {
-                let (a, b) = (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3]));
-                m[k] = *mid.entry((a, b)).or_insert_with(|| {
-                    v.push(((v[a as usize] + v[b as usize]) / 2.0).normalize());
-                    (v.len() - 1) as u32
-                });
-            }
-            next.push([t[0], m[0], m[2]]);
-            next.push([t[1], m[1], m[0]]);
-            next.push([t[2], m[2], m[1]]);
-            next.push([m[0], m[1], m[2]]);
-        }
-        f = next;
-    }
+    let sphere = common::icosphere(levels as u32, 1.0, [0.0; 3]);
     let r = (1u64 << 20) as f64;
-    let vi: Vec<I3> = v
+    let vi: Vec<I3> = sphere
+        .positions
         .iter()
-        .map(|p| [p.x, p.y, p.z].map(|c| (c * r).round() as i128))
+        .map(|p| p.map(|c| (c * r).round() as i128))
         .collect();
-    for t in &f {
+    for t in &sphere.triangles {
         let [a, b, c] = t.map(|i| vi[i as usize]);
         assert!(det(a, b, c) > 0, "the icosphere is not star-shaped outward");
     }
-    (vi, f)
+    (vi, sphere.triangles)
 }
 
 /// Exact inside test for a mesh star-shaped about the origin with outward faces: the face whose
@@ -991,7 +937,7 @@ proptest! {
         flip: bool,
     ) {
         let (big, small) = (2.0, 0.7);
-        let mut mesh = torus(big, small, 32, 16);
+        let mut mesh = common::torus(big, small, 32, 16);
         if flip {
             for t in &mut mesh.triangles { t.swap(1, 2); }
         }
@@ -1033,28 +979,6 @@ proptest! {
         let lib = triangle_winding(q, &t);
         prop_assert!((d - lib).abs() < 1e-9, "{} vs {} for {:?} at {}", d, lib, t, q);
     }
-}
-
-fn torus(big: f64, small: f64, nu: usize, nv: usize) -> TriMesh {
-    let mut m = TriMesh::default();
-    for i in 0..nu {
-        let u = 2.0 * std::f64::consts::PI * i as f64 / nu as f64;
-        for j in 0..nv {
-            let v = 2.0 * std::f64::consts::PI * j as f64 / nv as f64;
-            let rr = big + small * v.cos();
-            m.positions
-                .push([rr * u.cos(), rr * u.sin(), small * v.sin()]);
-        }
-    }
-    let id = |i: usize, j: usize| ((i % nu) * nv + j % nv) as u32;
-    for i in 0..nu {
-        for j in 0..nv {
-            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
-            m.triangles.push([a, b, c]);
-            m.triangles.push([a, c, d]);
-        }
-    }
-    m
 }
 
 /// The references on hand-worked cases, so that a wrong reference cannot pass for a right one.
