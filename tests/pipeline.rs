@@ -146,3 +146,31 @@ fn several_resolutions_and_frames_stay_valid() {
         }
     }
 }
+
+/// The same cage, bit for bit, on one thread and on four: every parallel sum (the frame's
+/// moments, the checker's figures) is taken over fixed chunks in a fixed order, and every
+/// parallel decision is made per item. The torus has more triangles than one chunk of the
+/// frame's sums, and the target run adds the simplification and its tightening.
+#[test]
+fn cages_do_not_depend_on_the_thread_count() {
+    let mesh = common::torus(1.0, 0.3, 160, 64);
+    assert!(mesh.triangles.len() > 2 * 8192);
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .expect("pool")
+    };
+    for opts in [
+        CageOptions::default(),
+        CageOptions::default()
+            .with_homeomorphic(true)
+            .with_target_vertices(120),
+    ] {
+        let one = pool(1).install(|| cage(&mesh, &opts)).expect("cage");
+        let four = pool(4).install(|| cage(&mesh, &opts)).expect("cage");
+        assert!(one.report.check.valid);
+        assert_eq!(one.mesh, four.mesh);
+        assert_eq!(one.report.check, four.report.check);
+    }
+}
