@@ -268,6 +268,12 @@ pub struct MeshFacts {
 
 /// Computes [`MeshFacts`] in time linear in the mesh size.
 pub fn facts(mesh: &TriMesh) -> MeshFacts {
+    facts_and_components(mesh).0
+}
+
+/// [`facts`] and the connected component of every face ([`face_components`]), which the facts
+/// are counted by: for callers that need both.
+pub fn facts_and_components(mesh: &TriMesh) -> (MeshFacts, Vec<u32>) {
     let nv = mesh.positions.len();
     // Three independent linear passes.
     let ((ncomp, face_comp), (es, fans)) = rayon::join(
@@ -346,7 +352,7 @@ pub fn facts(mesh: &TriMesh) -> MeshFacts {
         }
     }
     let referenced = comp_of_vertex.iter().filter(|&&c| c != u32::MAX).count();
-    MeshFacts {
+    let facts = MeshFacts {
         vertices: nv,
         referenced_vertices: referenced,
         faces: mesh.triangles.len(),
@@ -361,7 +367,8 @@ pub fn facts(mesh: &TriMesh) -> MeshFacts {
         genus: per.iter().map(|p| p.genus).sum(),
         boundary_loops: per.iter().map(|p| p.boundary_loops).sum(),
         per_component: per,
-    }
+    };
+    (facts, face_comp)
 }
 
 /// For every vertex, the number of fans its faces form (faces around a vertex are in one fan

@@ -439,7 +439,7 @@ fn run(
     let mut tm = Timings::default();
     let clock = Instant::now();
     progress("prepare");
-    let (input, index) = rayon::join(|| facts(mesh), || MeshIndex::new(mesh));
+    let (index, input) = MeshIndex::with_facts(mesh);
     tm.prepare = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();

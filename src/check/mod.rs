@@ -56,40 +56,22 @@ pub struct MeshIndex {
 impl MeshIndex {
     /// Prepares `mesh` (world coordinates).
     pub fn new(mesh: &TriMesh) -> MeshIndex {
-        let ((tris, face_of, bvh, bounds), (n, face_component)) = rayon::join(
-            || {
-                let boxes: Vec<Aabb> = (0..mesh.triangles.len())
-                    .into_par_iter()
-                    .map(|t| tri_aabb(&mesh.tri(t)))
-                    .collect();
-                let mut bvh = Bvh::build(&boxes);
-                let face_of = bvh.renumber_in_leaf_order();
-                let tris: Vec<Tri> = face_of.par_iter().map(|&f| mesh.tri(f as usize)).collect();
-                (tris, face_of, bvh, bvh_root(&boxes))
-            },
-            || face_components(mesh),
+        let (tree, (n, face_component)) =
+            rayon::join(|| Tree::build(mesh), || face_components(mesh));
+        tree.with_parts(mesh, n, face_component)
+    }
+
+    /// The index and the mesh's [`facts`](crate::mesh::facts), which count the same connected
+    /// parts: one pass finds them for both.
+    pub fn with_facts(mesh: &TriMesh) -> (MeshIndex, crate::mesh::MeshFacts) {
+        let (tree, (facts, face_component)) = rayon::join(
+            || Tree::build(mesh),
+            || crate::mesh::facts_and_components(mesh),
         );
-        let mut representatives = vec![DVec3::ZERO; n];
-        let mut seen = vec![false; n];
-        for (t, &c) in face_component.iter().enumerate() {
-            if !seen[c as usize] {
-                seen[c as usize] = true;
-                representatives[c as usize] = mesh.tri(t)[0];
-            }
-        }
-        let rboxes: Vec<Aabb> = representatives
-            .iter()
-            .map(|&p| Aabb { min: p, max: p })
-            .collect();
-        MeshIndex {
-            tris,
-            face_of,
-            bvh,
-            face_component,
-            representative_bvh: Bvh::build(&rboxes),
-            representatives,
-            bounds,
-        }
+        (
+            tree.with_parts(mesh, facts.components, face_component),
+            facts,
+        )
     }
 
     /// Whether triangle `t` keeps at least `margin` from every mesh face (exactly disjoint when
@@ -309,6 +291,57 @@ impl MeshIndex {
     }
 }
 
+/// The part of a [`MeshIndex`] that does not depend on the connected parts.
+struct Tree {
+    tris: Vec<Tri>,
+    face_of: Vec<u32>,
+    bvh: Bvh,
+    bounds: Aabb,
+}
+
+impl Tree {
+    fn build(mesh: &TriMesh) -> Tree {
+        let boxes: Vec<Aabb> = (0..mesh.triangles.len())
+            .into_par_iter()
+            .map(|t| tri_aabb(&mesh.tri(t)))
+            .collect();
+        let mut bvh = Bvh::build(&boxes);
+        let face_of = bvh.renumber_in_leaf_order();
+        let tris: Vec<Tri> = face_of.par_iter().map(|&f| mesh.tri(f as usize)).collect();
+        Tree {
+            tris,
+            face_of,
+            bvh,
+            bounds: bvh_root(&boxes),
+        }
+    }
+
+    /// The index, given the `n` connected parts and the part of every face.
+    fn with_parts(self, mesh: &TriMesh, n: usize, face_component: Vec<u32>) -> MeshIndex {
+        let mut representatives = vec![DVec3::ZERO; n];
+        let mut seen = vec![false; n];
+        for (t, &c) in face_component.iter().enumerate() {
+            if !seen[c as usize] {
+                seen[c as usize] = true;
+                representatives[c as usize] = mesh.tri(t)[0];
+            }
+        }
+        let rboxes: Vec<Aabb> = representatives
+            .iter()
+            .map(|&p| Aabb { min: p, max: p })
+            .collect();
+        MeshIndex {
+            tris: self.tris,
+            face_of: self.face_of,
+            bvh: self.bvh,
+            face_component,
+            representative_bvh: Bvh::build(&rboxes),
+            representatives,
+            bounds: self.bounds,
+        }
+    }
+}
+
 /// The plane of a triangle, for lower bounds of distances to it.
 struct Plane {
     /// A corner: everything is measured from it, since far from the origin `n . p - n . o`
@@ -478,15 +511,11 @@ pub struct CheckReport {
 
 /// Checks `cage` against `mesh`.
 pub fn check(mesh: &TriMesh, cage: &TriMesh, opts: &CheckOptions) -> CheckReport {
-    // The three passes over the whole mesh are independent.
-    let (index, (mf, hull)) = rayon::join(
-        || MeshIndex::new(mesh),
-        || {
-            rayon::join(
-                || facts(mesh),
-                || opts.hull.then(|| hull_volume(mesh)).flatten(),
-            )
-        },
+    // The passes over the whole mesh are independent; the index and the facts share one
+    // search for the connected parts.
+    let ((index, mf), hull) = rayon::join(
+        || MeshIndex::with_facts(mesh),
+        || opts.hull.then(|| hull_volume(mesh)).flatten(),
     );
     check_core(mesh, &index, &mf, hull, cage, opts)
 }
