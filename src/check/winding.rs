@@ -250,11 +250,11 @@ impl WindingIndex {
         self.tris.iter().map(|t| triangle_winding(q, t)).sum()
     }
 
-    /// The winding number rounded to the nearest integer. For meshes of up to `EXACT_FACES`
-    /// faces it is the exact sum (a validity verdict rests on it); above that the fast value is
-    /// used when within 0.1 of an integer and the exact sum otherwise, which is right for the
-    /// cages the pipeline makes but not provably so for any input (many nested layers can
-    /// push the dipole error past one half).
+    /// The winding number as an integer. For a closed, consistently oriented mesh it is the
+    /// exact count of ray crossings, and 0 for a point on the surface. Otherwise (or when every
+    /// ray direction meets an edge exactly) it is the solid-angle sum rounded: summed over every
+    /// face up to `EXACT_FACES` faces, and above that the fast value when within 0.1 of an
+    /// integer, the full sum when not.
     pub fn winding_integer(&self, q: DVec3) -> i64 {
         if self.cycle {
             match self.crossings(q) {
@@ -276,13 +276,7 @@ impl WindingIndex {
     /// Whether `q` has winding number 1 (inside a closed outward surface) and is not on the
     /// surface. Exact for a closed, consistently oriented mesh.
     pub fn inside(&self, q: DVec3) -> bool {
-        if self.cycle {
-            match self.crossings(q) {
-                Some(Crossings::Count(w)) => return w == 1,
-                Some(Crossings::On) => return false,
-                None => {}
-            }
-        }
+        // A point on the surface counts 0.
         self.winding_integer(q) == 1
     }
 
