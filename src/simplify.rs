@@ -23,10 +23,15 @@
 //! margin), and edges are flipped where that lowers the volume, each move and flip under the same
 //! exact tests, in passes until nothing changes; then a few rounds of tangential relaxation (each
 //! vertex toward its neighbours' centroid in its tangent plane, under the same tests) evening out
-//! the triangles, each followed by the tightening again.
+//! the triangles, each followed by the tightening again. Last come rounds of joint descent: a
+//! quadratic program moves every vertex at once down the volume's gradient, within a trust
+//! radius, under linear constraints that keep each face off the mesh points nearest to it
+//! (solved by Hildreth's method), and the steps are applied one vertex at a time under the same
+//! exact tests; single-vertex moves stop as soon as every face around a vertex touches, where a
+//! joint step still turns faces about their contacts.
 
 use crate::check::bvh::{Aabb, Bvh};
-use crate::check::predicates::{not_flipped_nor_sliver, tri_aabb, Tri};
+use crate::check::predicates::{closest_point_triangle, not_flipped_nor_sliver, tri_aabb, Tri};
 use crate::check::{faces_meet_with, MeshIndex};
 use glam::{DMat3, DVec3};
 use std::cmp::Reverse;
@@ -83,9 +88,27 @@ const DIST_WEIGHT: f64 = 1.0;
 /// cage stands about half a voxel off the mesh.
 const FIRST_REACH: f64 = 20.0;
 
-/// Factor the reach grows by when nothing collapses within it: slower growth keeps the cage
-/// closer (volume ratios 0.02-0.04 lower on the animals than doubling) for a few more rounds.
-const REACH_GROWTH: f64 = 1.5;
+/// Factor the reach grows by when nothing collapses within it: slow growth keeps the cage from
+/// webbing across the gaps between limbs, which it does once the reach spans them (at 1.5 the
+/// elephant's legs merged, volume ratio 1.20 against 1.12 at 1.05).
+const REACH_GROWTH: f64 = 1.05;
+
+/// Rounds of joint descent at each target, each of [`DESCENT_STEPS`] steps and a tightening
+/// pass: the volume settles after about six.
+const DESCENT_ROUNDS: usize = 6;
+
+/// Steps of a round of joint descent.
+const DESCENT_STEPS: usize = 5;
+
+/// Trust radius of a descent step, in mean lengths of the vertex's edges.
+const TRUST: f64 = 0.2;
+
+/// Gap the descent's linear constraints ask for, in margins: a little more than the exact
+/// tests need, for what the linearisation misses.
+const DESCENT_GAP: f64 = 1.5;
+
+/// Sweeps of Hildreth's method per descent step.
+const HILDRETH_SWEEPS: usize = 100;
 
 /// Weight of the squared edge length in the collapse cost.
 const EDGE_WEIGHT: f64 = 0.05;
@@ -260,6 +283,11 @@ pub fn simplify(
                 break;
             }
             stats.moves += moved + st.tighten(TIGHTEN_PASSES);
+        }
+        // Moving vertices together frees what single moves cannot: a face at the margin
+        // turns about its contact while its corners move in and out.
+        for _ in 0..DESCENT_ROUNDS {
+            stats.moves += st.descend(DESCENT_STEPS) + st.tighten(1);
         }
         let (p, t) = st.compact();
         at_target(target, p, t);
@@ -864,6 +892,181 @@ impl<'a> State<'a> {
         true
     }
 
+    fn volume(&self) -> f64 {
+        let mut v = 0.0;
+        for (f, t) in self.tris.iter().enumerate() {
+            if self.face_alive[f] {
+                let [a, b, c] = t.map(|i| self.pos[i as usize]);
+                v += a.dot(b.cross(c));
+            }
+        }
+        v / 6.0
+    }
+
+    /// Joint descent of the volume over up to `steps` steps; returns the vertex moves done.
+    /// Each step is a quadratic program over every vertex's displacement `dx`: minimise the
+    /// linearised volume `g . dx` plus `|dx_i|^2 / (2 tau_i)`, where `tau_i` makes the
+    /// unconstrained step of vertex `i` its trust radius, under the linear constraints of
+    /// [`State::contacts`]. Hildreth's dual coordinate ascent solves it (the Hessian is
+    /// diagonal, so each sweep is one pass over the constraints). The steps are then applied
+    /// vertex by vertex, those that raise the volume first (they make the room the others
+    /// take), each under the exact tests at full or half length. A step that does not lower
+    /// the volume halves the trust radius.
+    fn descend(&mut self, steps: usize) -> usize {
+        let n = self.pos.len();
+        let mut done = 0;
+        let mut trust = TRUST;
+        for _ in 0..steps {
+            let mut g = vec![DVec3::ZERO; n];
+            let mut edges = vec![(0.0f64, 0usize); n];
+            for (f, t) in self.tris.iter().enumerate() {
+                if !self.face_alive[f] {
+                    continue;
+                }
+                let c = t.map(|i| self.pos[i as usize]);
+                // d(volume)/d(corner) summed over the ring is a third of the area vector.
+                let cr = (c[1] - c[0]).cross(c[2] - c[0]) / 6.0;
+                for k in 0..3 {
+                    let e = &mut edges[t[k] as usize];
+                    g[t[k] as usize] += cr;
+                    e.0 += c[k].distance(c[(k + 1) % 3]);
+                    e.1 += 1;
+                }
+            }
+            let radius: Vec<f64> = (0..n)
+                .map(|i| {
+                    if self.vertex_alive[i] && edges[i].1 > 0 && g[i] != DVec3::ZERO {
+                        trust * edges[i].0 / edges[i].1 as f64
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let tau: Vec<f64> = (0..n)
+                .map(|i| {
+                    if radius[i] > 0.0 {
+                        radius[i] / g[i].length()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let mut cons = Vec::new();
+            for (f, t) in self.tris.iter().enumerate() {
+                if self.face_alive[f] {
+                    let band = t
+                        .iter()
+                        .map(|&i| 2.0 * radius[i as usize])
+                        .fold(0.0, f64::max);
+                    self.contacts(*t, band, DESCENT_GAP * self.need, &mut cons);
+                }
+            }
+            let dx = hildreth(&cons, &g, &tau);
+            let before = self.volume();
+            let mut order: Vec<usize> = (0..n).filter(|&i| tau[i] > 0.0).collect();
+            order.sort_by(|&a, &b| g[b].dot(dx[b]).total_cmp(&g[a].dot(dx[a])));
+            for &i in &order {
+                let x = self.pos[i];
+                if self.try_move(i, x + dx[i]) || self.try_move(i, x + dx[i] * 0.5) {
+                    done += 1;
+                }
+            }
+            if self.volume() > before * (1.0 - 1e-5) {
+                trust *= 0.5;
+                if trust < 0.05 * TRUST {
+                    break;
+                }
+            }
+        }
+        done
+    }
+
+    /// Appends the descent's constraints for face `t` (corners in cage order): mesh points
+    /// behind the face within `band` of it, with the closest point of the face to each, must
+    /// stay `gap` away along the direction between the two, to first order in the corners'
+    /// displacements. Two kinds of mesh points, each kept only as the nearest in each of 16
+    /// parts of the face (a barycentric grid) and overall: mesh vertices (dense meshes), and the
+    /// mesh's closest points to 15 points of the face (coarse meshes, whose faces come nearer
+    /// between their vertices).
+    fn contacts(&self, t: [u32; 3], band: f64, gap: f64, out: &mut Vec<Contact>) {
+        const K: usize = 4;
+        let c: Tri = t.map(|i| self.pos[i as usize]);
+        let cr = (c[1] - c[0]).cross(c[2] - c[0]);
+        let a2 = cr.length_squared();
+        if a2 == 0.0 {
+            return;
+        }
+        let band = band + gap;
+        let nn = cr / a2.sqrt();
+        let bary = |q: DVec3| {
+            let w0 = (c[1] - q).cross(c[2] - q).dot(cr) / a2;
+            let w1 = (c[2] - q).cross(c[0] - q).dot(cr) / a2;
+            [w0, w1, 1.0 - w0 - w1]
+        };
+        // (distance, barycentrics of the face's point, unit direction from the mesh point).
+        let mut best = [(f64::INFINITY, [0.0; 3], DVec3::ZERO); K * K + 1];
+        let mut keep = |d: f64, w: [f64; 3], u: DVec3| {
+            let cell = |x: f64| ((x * K as f64) as usize).min(K - 1);
+            let r = cell(w[0]) * K + cell(w[1]);
+            for k in [r, K * K] {
+                if d < best[k].0 {
+                    best[k] = (d, w, u);
+                }
+            }
+        };
+        let bx = tri_aabb(&c).dilate(band);
+        let na = nn.abs();
+        // Only the slab behind the face's plane, `band` deep, can hold a constraint.
+        let slab = |b: &Aabb| {
+            let h = nn.dot(b.center() - c[0]);
+            let r = na.dot((b.max - b.min) * 0.5);
+            b.overlaps(&bx) && h - r <= 0.0 && h + r >= -band
+        };
+        self.index.bvh.visit(slab, |m| {
+            // Each mesh vertex is the first corner of about two faces.
+            let p = self.index.tris[m as usize][0];
+            let h = nn.dot(c[0] - p);
+            if !bx.contains(p) || h <= 0.0 || h > band {
+                return true;
+            }
+            let w = bary(p);
+            if w.iter().all(|&x| x >= 0.0) {
+                keep(h, w, nn);
+            } else if w.iter().all(|&x| x >= -0.5) {
+                // Beside the face, nearest to an edge or corner of it.
+                let q = closest_point_triangle(p, &c);
+                let d = q.distance(p);
+                if d > 0.0 && d <= band {
+                    keep(d, bary(q), (q - p) / d);
+                }
+            }
+            true
+        });
+        const G: usize = 4;
+        let mut hint = None;
+        for i in 0..=G {
+            for j in 0..=G - i {
+                let w = [i, j, G - i - j].map(|x| x as f64 / G as f64);
+                let s = c[0] * w[0] + c[1] * w[1] + c[2] * w[2];
+                let d = self.index.distance_with_hint(s, &mut hint);
+                if let (Some(h), true) = (hint, d > 0.0 && d <= band) {
+                    let q = closest_point_triangle(s, &self.index.tris[h as usize]);
+                    keep(d, w, (s - q) / d);
+                }
+            }
+        }
+        let nearest = best[K * K].0;
+        for &(d, w, u) in &best[..K * K] {
+            if d < nearest + band {
+                out.push(Contact {
+                    corners: t,
+                    a: w.map(|x| u * x),
+                    rhs: gap - d,
+                });
+            }
+        }
+    }
+
     fn compact(&self) -> (Vec<DVec3>, Vec<[u32; 3]>) {
         let mut map = vec![u32::MAX; self.pos.len()];
         let mut pos = Vec::with_capacity(self.alive);
@@ -882,4 +1085,47 @@ impl<'a> State<'a> {
             .collect();
         (pos, tris)
     }
+}
+
+/// A linear constraint of the joint descent on the displacements `dx` of a face's corners:
+/// `sum_k a[k] . dx[corners[k]] >= rhs`.
+struct Contact {
+    corners: [u32; 3],
+    a: [DVec3; 3],
+    rhs: f64,
+}
+
+/// Hildreth's method for `min g . dx + sum_i |dx_i|^2 / (2 tau_i)` under `cons`: coordinate
+/// ascent on the dual, where `dx_i = tau_i (sum_j lambda_j a_ji - g_i)` and each `lambda_j >= 0`
+/// in turn takes its best value with the others fixed. Converges to the optimum; a fixed number
+/// of sweeps leaves it close, and the exact tests judge the result anyway.
+fn hildreth(cons: &[Contact], g: &[DVec3], tau: &[f64]) -> Vec<DVec3> {
+    let mut dx: Vec<DVec3> = g.iter().zip(tau).map(|(&g, &t)| -g * t).collect();
+    let norm: Vec<f64> = cons
+        .iter()
+        .map(|c| {
+            (0..3)
+                .map(|k| tau[c.corners[k] as usize] * c.a[k].length_squared())
+                .sum()
+        })
+        .collect();
+    let mut lambda = vec![0.0f64; cons.len()];
+    for _ in 0..HILDRETH_SWEEPS {
+        for (j, c) in cons.iter().enumerate() {
+            if norm[j] <= 0.0 {
+                continue;
+            }
+            let ax: f64 = (0..3).map(|k| c.a[k].dot(dx[c.corners[k] as usize])).sum();
+            let next = (lambda[j] + (c.rhs - ax) / norm[j]).max(0.0);
+            let step = next - lambda[j];
+            if step != 0.0 {
+                for k in 0..3 {
+                    let i = c.corners[k] as usize;
+                    dx[i] += c.a[k] * (tau[i] * step);
+                }
+                lambda[j] = next;
+            }
+        }
+    }
+    dx
 }

@@ -77,22 +77,21 @@ fn impossible_targets_are_clear_errors() {
 
 /// At about 500 faces the cages come close to what Nested Cages (Sacht et al. 2015) reaches on
 /// the same meshes (volume ratios 1.04, 1.05, 1.06, 1.11 and 1.13; Hausdorff distances within
-/// 0.8-2.9% of the box diagonal): the volume ratio within 0.1 of it on the torus and fandisk and
-/// within 0.08-0.18 on the animals, bounds the cages before the tangential relaxation (1.144,
-/// 1.295, 1.264) did not meet, and the Hausdorff distance, cage to mesh, within 4% of the
-/// diagonal (6.5% on the elephant). The check that measures them is run independently of the
-/// pipeline's own.
+/// 0.8-2.9% of the box diagonal): the volume ratio within 0.02-0.06 of it, and the Hausdorff
+/// distance, cage to mesh, within 1.5-3.2% of the diagonal. Before the joint descent and the
+/// slower reach (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to 6%) none of these bounds
+/// held. The check that measures them is run independently of the pipeline's own.
 #[test]
 fn cages_of_500_faces_are_tight() {
     let Some(dir) = common::shared_meshes() else {
         return;
     };
     for (file, volume_ratio, hausdorff) in [
-        ("torus.STL", 1.14, 0.03),
-        ("fandisk.obj", 1.15, 0.04),
-        ("Kitten.off", 1.14, 0.04),
-        ("elephant.obj", 1.29, 0.065),
-        ("horse.ply", 1.26, 0.04),
+        ("torus.STL", 1.06, 0.015),
+        ("fandisk.obj", 1.075, 0.025),
+        ("Kitten.off", 1.11, 0.032),
+        ("elephant.obj", 1.13, 0.025),
+        ("horse.ply", 1.19, 0.03),
     ] {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
         let opts = CageOptions::default()
