@@ -68,7 +68,7 @@ const MAX_VERTICES: usize = 16;
 const MAX_TRIANGLES: usize = 24;
 
 /// Decodes fuzz bytes into a small mesh and cage options: byte 0 gives the resolution (4..=8),
-/// byte 1 the smoothing iterations (0..=3), byte 2 flags (frame, scale, offset), byte 3 the
+/// byte 1 the smoothing iterations (0..=3), byte 2 flags (frame, scale, offset, target), byte 3 the
 /// vertex count (3..=16); then one byte per coordinate on a grid of step 1/8 in [-16, 16)
 /// (so coincident, collinear and coplanar corners are common), then three bytes per triangle,
 /// each an index modulo the vertex count. `None` when there are too few bytes for one triangle.
@@ -99,6 +99,13 @@ pub fn decode(data: &[u8]) -> Option<(TriMesh, CageOptions)> {
         .with_resolution(4 + r as usize % 5)
         .with_smooth_iterations(s as usize % 4)
         .with_frame(frame);
+    // Bit 6 asks for a simplification to a small vertex count (collapses, tightening and the
+    // joint descent).
+    let opts = if flags & 64 != 0 {
+        opts.with_target_vertices(6 + s as usize % 10)
+    } else {
+        opts
+    };
     Some((TriMesh::new(positions, triangles), opts))
 }
 

@@ -9,7 +9,7 @@
 //! mesh the new faces' centroids stand (weighted by their longest edge squared), evaluated lazily
 //! when an edge comes first since the quadric key bounds the cost from below. A collapse is done
 //! only when every changed face stays within a reach of the mesh (at its centroid, its new edges'
-//! midpoints and the new vertex; the reach starts at about a voxel and grows by half whenever
+//! midpoints and the new vertex; the reach starts at about a voxel and grows by 5% whenever
 //! nothing else collapses, so the cage does not web across holes and between limbs early) and when
 //! it keeps the cage valid, by the same tests the smoothing uses: every changed face is
 //! non-degenerate, not flipped, the margin away from the mesh and clear of every other face, and
@@ -1128,4 +1128,43 @@ fn hildreth(cons: &[Contact], g: &[DVec3], tau: &[f64]) -> Vec<DVec3> {
         }
     }
     dx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn contact(corners: [u32; 3], a: [DVec3; 3], rhs: f64) -> Contact {
+        Contact { corners, a, rhs }
+    }
+
+    #[test]
+    fn hildreth_solves_small_programs() {
+        // One vertex pulled along -x by the gradient, held at x >= 0.5 and y >= 0.25.
+        let g = [DVec3::X];
+        let cons = [
+            contact([0, 0, 0], [DVec3::X, DVec3::ZERO, DVec3::ZERO], 0.5),
+            contact([0, 0, 0], [DVec3::Y, DVec3::ZERO, DVec3::ZERO], 0.25),
+        ];
+        let dx = hildreth(&cons, &g, &[1.0]);
+        assert!(
+            dx[0].distance(DVec3::new(0.5, 0.25, 0.0)) < 1e-12,
+            "{:?}",
+            dx[0]
+        );
+        // No gradient, one constraint shared by two vertices with weights 1/2 each: the
+        // shortest steps meeting it are equal, (1, 0, 0) each; with the second vertex twice as
+        // free (tau 2), it takes twice the step: 1/2 x0 + 1/2 (2 x0) = 1 gives x0 = 2/3.
+        let g = [DVec3::ZERO; 2];
+        let half = DVec3::X * 0.5;
+        let cons = [contact([0, 1, 1], [half, half, DVec3::ZERO], 1.0)];
+        let dx = hildreth(&cons, &g, &[1.0, 1.0]);
+        assert!(dx[0].distance(DVec3::X) < 1e-12 && dx[1].distance(DVec3::X) < 1e-12);
+        let dx = hildreth(&cons, &g, &[1.0, 2.0]);
+        assert!((dx[0].x - 2.0 / 3.0).abs() < 1e-12 && (dx[1].x - 4.0 / 3.0).abs() < 1e-12);
+        // A constraint already met changes nothing.
+        let cons = [contact([0, 1, 1], [half, half, DVec3::ZERO], -1.0)];
+        let dx = hildreth(&cons, &[-DVec3::X, DVec3::ZERO], &[1.0, 1.0]);
+        assert_eq!(dx, vec![DVec3::X, DVec3::ZERO]);
+    }
 }
