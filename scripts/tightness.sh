@@ -17,7 +17,7 @@ for m in torus.STL fandisk.obj Kitten.off elephant.obj horse.ply; do
 import json, sys
 r = json.load(open(sys.argv[2]))
 t = r["check"]["tightness"]
-print("| %s | %d | %.2f | %.1f%% | %.1f |" % (sys.argv[1], r["cage_faces"], t["volume_ratio"],
+print("| %s | %d | %.3f | %.1f%% | %.1f |" % (sys.argv[1], r["cage_faces"], t["volume_ratio"],
       100 * t["hausdorff"], r["seconds"]["total"]))
 PY
 done

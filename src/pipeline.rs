@@ -424,8 +424,15 @@ pub fn cage_sequence(
 }
 
 /// Voxel cages of the fine resolution needed for a simplification to `target` vertices have
-/// about this many times more vertices.
-const FINE_FACTOR: f64 = 20.0;
+/// about this many times more vertices. A fine start keeps thin parts apart (the horse's front
+/// legs share one hull from resolution 41); at 250 vertices, factors of 20, 30, 60, 80, 100 and
+/// 120 gave sums of the five README volume ratios of 5.52, 5.53, 5.45, 5.42, 5.46 and (kitten
+/// and horse alone) worse again.
+const FINE_FACTOR: f64 = 80.0;
+
+/// Highest resolution a target's fine start takes: beyond it a start costs more than it gains
+/// (a 1000-vertex horse from resolution 96 takes half a minute).
+const FINE_MAX_RESOLUTION: usize = 96;
 
 fn run(
     mesh: &TriMesh,
@@ -454,7 +461,7 @@ fn run(
         None if wants_target => {
             // A voxel cage has about 3 n^2 vertices; start well above the target.
             let n = (FINE_FACTOR * largest_target as f64 / 3.0).sqrt().ceil() as usize;
-            n.clamp(DEFAULT_RESOLUTION, 128)
+            n.clamp(DEFAULT_RESOLUTION, FINE_MAX_RESOLUTION)
         }
         None => DEFAULT_RESOLUTION,
     });

@@ -75,11 +75,12 @@ fn impossible_targets_are_clear_errors() {
     }
 }
 
-/// At about 500 faces the cages come close to what Nested Cages (Sacht et al. 2015) reaches on
-/// the same meshes (volume ratios 1.04, 1.05, 1.06, 1.11 and 1.13; Hausdorff distances within
-/// 0.8-2.9% of the box diagonal): the volume ratio within 0.02-0.06 of it, and the Hausdorff
-/// distance, cage to mesh, within 1.5-3.2% of the diagonal. Before the joint descent and the
-/// slower reach (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to 6%) none of these bounds
+/// At about 500 faces the cages match what Nested Cages (Sacht et al. 2015) reaches on the same
+/// meshes (volume ratios 1.04, 1.05, 1.06, 1.11 and 1.13; Hausdorff distances within 0.8-2.9%
+/// of the box diagonal): the volume ratio within 0.01 of it on the torus and elephant, below it
+/// on fandisk, within 0.03 on the kitten and the horse, and the Hausdorff distance, cage to
+/// mesh, within 1.3-2.6% of the diagonal. Before the joint descent, the slower reach and the
+/// finer start (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to 6%) none of these bounds
 /// held. The check that measures them is run independently of the pipeline's own.
 #[test]
 fn cages_of_500_faces_are_tight() {
@@ -87,11 +88,11 @@ fn cages_of_500_faces_are_tight() {
         return;
     };
     for (file, volume_ratio, hausdorff) in [
-        ("torus.STL", 1.06, 0.015),
-        ("fandisk.obj", 1.075, 0.025),
-        ("Kitten.off", 1.11, 0.032),
-        ("elephant.obj", 1.13, 0.025),
-        ("horse.ply", 1.19, 0.03),
+        ("torus.STL", 1.05, 0.013),
+        ("fandisk.obj", 1.05, 0.02),
+        ("Kitten.off", 1.09, 0.026),
+        ("elephant.obj", 1.115, 0.025),
+        ("horse.ply", 1.155, 0.022),
     ] {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
         let opts = CageOptions::default()
