@@ -9,7 +9,7 @@
 //! mesh the new faces' centroids stand (weighted by their longest edge squared), evaluated lazily
 //! when an edge comes first since the quadric key bounds the cost from below. A collapse is done
 //! only when every changed face stays within a reach of the mesh (at its centroid, its new edges'
-//! midpoints and the new vertex; the reach starts at about a voxel and grows by 5% whenever
+//! midpoints and the new vertex; the reach starts at about a voxel and grows by 2% whenever
 //! nothing else collapses, so the cage does not web across holes and between limbs early) and when
 //! it keeps the cage valid, by the same tests the smoothing uses: every changed face is
 //! non-degenerate, not flipped, the margin away from the mesh and clear of every other face, and
@@ -90,8 +90,9 @@ const FIRST_REACH: f64 = 20.0;
 
 /// Factor the reach grows by when nothing collapses within it: slow growth keeps the cage from
 /// webbing across the gaps between limbs, which it does once the reach spans them (at 1.5 the
-/// elephant's legs merged, volume ratio 1.20 against 1.12 at 1.05).
-const REACH_GROWTH: f64 = 1.05;
+/// elephant's legs merged, volume ratio 1.20 against 1.12 at 1.05; 1.02 took another 0.01-0.015
+/// off the kitten and the torus, 1.1 was looser everywhere).
+const REACH_GROWTH: f64 = 1.02;
 
 /// Rounds of joint descent at each target, each of [`DESCENT_STEPS`] steps and a tightening
 /// pass: the volume settles after about six.
@@ -100,8 +101,9 @@ const DESCENT_ROUNDS: usize = 6;
 /// Steps of a round of joint descent.
 const DESCENT_STEPS: usize = 5;
 
-/// Trust radius of a descent step, in mean lengths of the vertex's edges.
-const TRUST: f64 = 0.2;
+/// Trust radius of a descent step, in mean lengths of the vertex's edges (0.3 was 0.001-0.004
+/// tighter than 0.2).
+const TRUST: f64 = 0.3;
 
 /// Gap the descent's linear constraints ask for, in margins: a little more than the exact
 /// tests need, for what the linearisation misses.

@@ -77,22 +77,22 @@ fn impossible_targets_are_clear_errors() {
 
 /// At about 500 faces the cages match what Nested Cages (Sacht et al. 2015) reaches on the same
 /// meshes (volume ratios 1.04, 1.05, 1.06, 1.11 and 1.13; Hausdorff distances within 0.8-2.9%
-/// of the box diagonal): the volume ratio within 0.01 of it on the torus and elephant, below it
-/// on fandisk, within 0.03 on the kitten and the horse, and the Hausdorff distance, cage to
-/// mesh, within 1.3-2.6% of the diagonal. Before the joint descent, the slower reach and the
-/// finer start (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to 6%) none of these bounds
-/// held. The check that measures them is run independently of the pipeline's own.
+/// of the box diagonal): the volume ratio at or below it on the torus, fandisk and elephant and
+/// within 0.015 on the kitten and the horse, and the Hausdorff distance, cage to mesh, within
+/// 1.1-2.2% of the diagonal. Before the joint descent, the slower reach and the finer start
+/// (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to 6%) none of these bounds held. The
+/// check that measures them is run independently of the pipeline's own.
 #[test]
 fn cages_of_500_faces_are_tight() {
     let Some(dir) = common::shared_meshes() else {
         return;
     };
     for (file, volume_ratio, hausdorff) in [
-        ("torus.STL", 1.05, 0.013),
-        ("fandisk.obj", 1.05, 0.02),
-        ("Kitten.off", 1.09, 0.026),
-        ("elephant.obj", 1.115, 0.025),
-        ("horse.ply", 1.155, 0.022),
+        ("torus.STL", 1.045, 0.011),
+        ("fandisk.obj", 1.05, 0.017),
+        ("Kitten.off", 1.072, 0.022),
+        ("elephant.obj", 1.113, 0.018),
+        ("horse.ply", 1.145, 0.021),
     ] {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
         let opts = CageOptions::default()
