@@ -425,10 +425,10 @@ pub fn cage_sequence(
 
 /// Voxel cages of the fine resolution needed for a simplification to `target` vertices have
 /// about this many times more vertices. A fine start keeps thin parts apart (the horse's front
-/// legs share one hull from resolution 41); at 250 vertices, factors of 20, 30, 60, 80, 100 and
-/// 120 gave sums of the five README volume ratios of 5.52, 5.53, 5.45, 5.42, 5.46 and (kitten
-/// and horse alone) worse again.
-const FINE_FACTOR: f64 = 80.0;
+/// legs share one hull from resolution 41). At 250 vertices the five README volume ratios sum
+/// to 5.36 at 100 (resolution 92), 5.40 at 80 and 5.52 at 20; at 120 the kitten and the horse
+/// were looser again.
+const FINE_FACTOR: f64 = 100.0;
 
 /// Highest resolution a target's fine start takes: beyond it a start costs more than it gains
 /// (a 1000-vertex horse from resolution 96 takes half a minute).

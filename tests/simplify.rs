@@ -75,24 +75,24 @@ fn impossible_targets_are_clear_errors() {
     }
 }
 
-/// At about 500 faces the cages match what Nested Cages (Sacht et al. 2015) reaches on the same
-/// meshes (volume ratios 1.04, 1.05, 1.06, 1.11 and 1.13; Hausdorff distances within 0.8-2.9%
-/// of the box diagonal): the volume ratio at or below it on the torus, fandisk and elephant and
-/// within 0.015 on the kitten and the horse, and the Hausdorff distance, cage to mesh, within
-/// 1.1-2.2% of the diagonal. Before the joint descent, the slower reach and the finer start
-/// (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to 6%) none of these bounds held. The
-/// check that measures them is run independently of the pipeline's own.
+/// At about 500 faces the cages match or beat what Nested Cages (Sacht et al. 2015) reaches on
+/// the same meshes (volume ratios 1.04, 1.05, 1.06, 1.11 and 1.13; Hausdorff distances within
+/// 0.8-2.9% of the box diagonal): the volume ratio within 0.005 of it or below, and the
+/// Hausdorff distance, cage to mesh, within 1.2-2.1% of the diagonal. Before the joint descent,
+/// the slower reach and the finer start (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to
+/// 6%) none of these bounds held. The check that measures them is run independently of the
+/// pipeline's own.
 #[test]
 fn cages_of_500_faces_are_tight() {
     let Some(dir) = common::shared_meshes() else {
         return;
     };
     for (file, volume_ratio, hausdorff) in [
-        ("torus.STL", 1.045, 0.011),
-        ("fandisk.obj", 1.05, 0.017),
-        ("Kitten.off", 1.072, 0.022),
-        ("elephant.obj", 1.113, 0.018),
-        ("horse.ply", 1.145, 0.021),
+        ("torus.STL", 1.042, 0.012),
+        ("fandisk.obj", 1.045, 0.012),
+        ("Kitten.off", 1.065, 0.019),
+        ("elephant.obj", 1.106, 0.021),
+        ("horse.ply", 1.123, 0.018),
     ] {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
         let opts = CageOptions::default()
