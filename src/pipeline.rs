@@ -425,9 +425,10 @@ pub fn cage_sequence(
 
 /// Voxel cages of the fine resolution needed for a simplification to `target` vertices have
 /// about this many times more vertices. A fine start keeps thin parts apart (the horse's front
-/// legs share one hull from resolution 41). At 250 vertices the five README volume ratios sum
-/// to 5.36 at 100 (resolution 92), 5.40 at 80 and 5.52 at 20; at 120 the kitten and the horse
-/// were looser again.
+/// legs share one hull from resolution 41). At 250 vertices, with the simplification's present
+/// constants, the five README volume ratios sum to 5.36 at 100 (resolution 92) and 5.40 at 80.
+/// With the reach growing by 5% and a trust radius of 0.2 they summed to 5.52 at 20, 5.45 at
+/// 60 and 5.42 at 80, and the kitten and the horse were looser at 120 than at 80.
 const FINE_FACTOR: f64 = 100.0;
 
 /// Highest resolution a target's fine start takes: beyond it a start costs more than it gains

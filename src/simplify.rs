@@ -89,9 +89,10 @@ const DIST_WEIGHT: f64 = 1.0;
 const FIRST_REACH: f64 = 20.0;
 
 /// Factor the reach grows by when nothing collapses within it: slow growth keeps the cage from
-/// webbing across the gaps between limbs, which it does once the reach spans them (at 1.5 the
-/// elephant's legs merged, volume ratio 1.20 against 1.12 at 1.05; 1.02 took another 0.01-0.015
-/// off the kitten and the torus, 1.1 was looser everywhere).
+/// webbing across the gaps between limbs, which it does once the reach spans them. From a fine
+/// cage of 20 times the target, the elephant's legs merged at 1.5 (volume ratio 1.20 against
+/// 1.12 at 1.05); from 80 times, 1.02 took another 0.01-0.015 off the kitten and the torus and
+/// 1.1 was looser everywhere.
 const REACH_GROWTH: f64 = 1.02;
 
 /// Rounds of joint descent at each target, each of [`DESCENT_STEPS`] steps and a tightening
@@ -102,7 +103,7 @@ const DESCENT_ROUNDS: usize = 6;
 const DESCENT_STEPS: usize = 5;
 
 /// Trust radius of a descent step, in mean lengths of the vertex's edges (0.3 was 0.001-0.004
-/// tighter than 0.2).
+/// tighter than 0.2, from a fine cage of 80 times the target).
 const TRUST: f64 = 0.3;
 
 /// Gap the descent's linear constraints ask for, in margins: a little more than the exact
