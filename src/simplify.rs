@@ -410,12 +410,9 @@ impl<'a> State<'a> {
         if self.allow_outward {
             // Last resorts, outward of the faces around the edge: room away from the mesh at
             // the price of a looser cage, so only once nothing on the surface works.
-            let mut n = DVec3::ZERO;
-            for &f in self.vertex_faces[u].iter().chain(&self.vertex_faces[v]) {
-                let [a, b, cc] = self.tris[f as usize].map(|i| self.pos[i as usize]);
-                n += (b - a).cross(cc - a);
-            }
-            let n = n.normalize_or_zero();
+            let n = self
+                .area_vector(self.vertex_faces[u].iter().chain(&self.vertex_faces[v]))
+                .normalize_or_zero();
             let l = pu.distance(pv);
             let base = c[0];
             c.push(base + n * (0.25 * l));
@@ -705,12 +702,7 @@ impl<'a> State<'a> {
         if d <= 2.0 * gap {
             return false;
         }
-        let mut g = DVec3::ZERO;
-        for &f in &self.vertex_faces[u] {
-            let [a, b, cc] = self.tris[f as usize].map(|i| self.pos[i as usize]);
-            g += (b - a).cross(cc - a);
-        }
-        let n = g.normalize_or_zero();
+        let n = self.area_vector(&self.vertex_faces[u]).normalize_or_zero();
         if n == DVec3::ZERO {
             return false;
         }
@@ -754,12 +746,7 @@ impl<'a> State<'a> {
                 continue;
             }
             let x = self.pos[u];
-            let mut g = DVec3::ZERO;
-            for &f in &self.vertex_faces[u] {
-                let [a, b, cc] = self.tris[f as usize].map(|i| self.pos[i as usize]);
-                g += (b - a).cross(cc - a);
-            }
-            let n = g.normalize_or_zero();
+            let n = self.area_vector(&self.vertex_faces[u]).normalize_or_zero();
             let nb = self.neighbours(u);
             if n == DVec3::ZERO || nb.is_empty() {
                 continue;
@@ -893,6 +880,17 @@ impl<'a> State<'a> {
             self.bvh.update_item(h, &self.slots, &self.boxes);
         }
         true
+    }
+
+    /// Twice the area vector of `faces` (the sum of their corners' cross products): the
+    /// direction of a vertex's area-weighted normal, and, for its ring, the volume's gradient.
+    fn area_vector<'f>(&self, faces: impl IntoIterator<Item = &'f u32>) -> DVec3 {
+        let mut n = DVec3::ZERO;
+        for &f in faces {
+            let [a, b, c] = self.tris[f as usize].map(|i| self.pos[i as usize]);
+            n += (b - a).cross(c - a);
+        }
+        n
     }
 
     fn volume(&self) -> f64 {
