@@ -34,6 +34,7 @@ use crate::check::bvh::{Aabb, Bvh};
 use crate::check::predicates::{closest_point_triangle, not_flipped_nor_sliver, tri_aabb, Tri};
 use crate::check::{faces_meet_with, MeshIndex};
 use glam::{DMat3, DVec3};
+use rayon::prelude::*;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -179,9 +180,15 @@ struct State<'a> {
     reach: f64,
     /// The diagonal of the mesh's box: a reach beyond it bounds nothing.
     diagonal: f64,
-    /// Edges refused by the validity tests alone, with the versions of their ends then: no
-    /// wider reach can help them while those versions hold.
-    dead: std::collections::HashMap<(u32, u32), (u32, u32)>,
+    /// Refused edges, with the versions of their ends then and the reach below which they
+    /// cannot collapse while those versions hold: infinite when the validity tests alone
+    /// refused them, else the least distance to the mesh of a point that was out of reach.
+    /// The reach grows slowly; this spares about a tenth of the tries.
+    refused: std::collections::HashMap<(u32, u32), (u32, u32, f64)>,
+    /// Each face's term of [`State::distance_cost`] at its present corners, NaN until asked
+    /// for and again whenever the face changes: most faces around a popped edge were around
+    /// an edge popped before.
+    face_term: Vec<f64>,
 }
 
 /// Simplifies the cage (`positions`, `triangles`) to each of `targets` (vertex counts, in
@@ -236,7 +243,7 @@ pub fn simplify(
                 // try every edge again.
                 st.allow_outward = true;
                 // New candidates: what the tests refused may pass now.
-                st.dead.clear();
+                st.refused.clear();
                 st.push_all(&mut heap);
                 continue;
             };
@@ -340,7 +347,8 @@ impl<'a> State<'a> {
             allow_outward: false,
             reach: FIRST_REACH * margin,
             diagonal: (index.bounds.max - index.bounds.min).length(),
-            dead: std::collections::HashMap::new(),
+            refused: std::collections::HashMap::new(),
+            face_term: vec![f64::NAN; triangles.len()],
         }
     }
 
@@ -349,9 +357,11 @@ impl<'a> State<'a> {
             if self.face_alive[f] {
                 for k in 0..3 {
                     let (a, b) = (t[k], t[(k + 1) % 3]);
-                    let alive = self.dead.get(&(a, b))
-                        != Some(&(self.version[a as usize], self.version[b as usize]));
-                    if a < b && alive {
+                    let blocked = self.refused.get(&(a, b)).is_some_and(|&(va, vb, r)| {
+                        (va, vb) == (self.version[a as usize], self.version[b as usize])
+                            && self.reach < r
+                    });
+                    if a < b && !blocked {
                         self.push_edge(heap, a, b);
                     }
                 }
@@ -363,9 +373,21 @@ impl<'a> State<'a> {
     /// (`u`, `v`) to `p`, measured at the new vertex, the faces' centroids and the midpoints of
     /// their new edges.
     fn within_reach(&self, u: usize, v: usize, p: DVec3, changed: &[u32], on_edge: &[u32]) -> bool {
+        self.out_of_reach(u, v, p, changed, on_edge).is_none()
+    }
+
+    /// The first point of [`State::within_reach`] beyond the reach, if any.
+    fn out_of_reach(
+        &self,
+        u: usize,
+        v: usize,
+        p: DVec3,
+        changed: &[u32],
+        on_edge: &[u32],
+    ) -> Option<DVec3> {
         let near = |x: DVec3| self.index.within(x, self.reach);
         if !near(p) {
-            return false;
+            return Some(p);
         }
         for &f in changed {
             if on_edge.contains(&f) {
@@ -374,11 +396,13 @@ impl<'a> State<'a> {
             let (t, c) = self.new_face(f, u, v, p);
             let k = t.iter().position(|&i| i as usize == u).unwrap_or(0);
             let (a, b) = (c[(k + 1) % 3], c[(k + 2) % 3]);
-            if !near((p + a + b) / 3.0) || !near((p + a) * 0.5) || !near((p + b) * 0.5) {
-                return false;
+            for x in [(p + a + b) / 3.0, (p + a) * 0.5, (p + b) * 0.5] {
+                if !near(x) {
+                    return Some(x);
+                }
             }
         }
-        true
+        None
     }
 
     fn neighbours(&self, v: usize) -> Vec<u32> {
@@ -447,7 +471,7 @@ impl<'a> State<'a> {
     /// distance from the merged vertex to the mesh, weighted by the area around it as the
     /// quadric's planes are. It keeps the cage from leaving the mesh where the fine cage's
     /// planes say nothing, as across a hole.
-    fn distance_cost(&self, u: usize, v: usize) -> f64 {
+    fn distance_cost(&mut self, u: usize, v: usize) -> f64 {
         let Some(&p) = self.candidates(u, v).first() else {
             return f64::INFINITY;
         };
@@ -457,20 +481,26 @@ impl<'a> State<'a> {
         faces.dedup();
         // The centroids are close together: each query starts from the last one's face.
         let mut hint = None;
+        let index = self.index;
         let mut term = |c: &Tri| {
             let longest = (c[1] - c[0])
                 .length_squared()
                 .max((c[2] - c[1]).length_squared())
                 .max((c[0] - c[2]).length_squared());
-            let d = self
-                .index
-                .distance_with_hint((c[0] + c[1] + c[2]) / 3.0, &mut hint);
+            let d = index.distance_with_hint((c[0] + c[1] + c[2]) / 3.0, &mut hint);
             longest * d * d
         };
         let (mut before, mut after) = (0.0, 0.0);
         for &f in &faces {
             let t = self.tris[f as usize];
-            before += term(&t.map(|i| self.pos[i as usize]));
+            let known = self.face_term[f as usize];
+            before += if known.is_nan() {
+                let x = term(&t.map(|i| self.pos[i as usize]));
+                self.face_term[f as usize] = x;
+                x
+            } else {
+                known
+            };
             if t.contains(&(u as u32)) && t.contains(&(v as u32)) {
                 continue;
             }
@@ -509,23 +539,32 @@ impl<'a> State<'a> {
         changed.extend(self.vertex_faces[v].iter().copied());
         changed.sort_unstable();
         changed.dedup();
-        let mut beyond_reach = false;
-        for p in self.candidates(u, v) {
-            if !self.within_reach(u, v, p, &changed, &on_edge) {
-                beyond_reach = true;
-                continue;
-            }
-            if self.collapse_is_valid(u, v, p, &changed, &on_edge) {
-                self.apply(u, v, p, &changed, &on_edge);
-                return Some(u);
-            }
+        // The first candidate within reach that passes the tests, as in a loop over them; the
+        // tests run on rayon's threads.
+        let cands = self.candidates(u, v);
+        let reach = |p: DVec3| self.within_reach(u, v, p, &changed, &on_edge);
+        let first = cands
+            .par_iter()
+            .position_first(|&p| reach(p) && self.collapse_is_valid(u, v, p, &changed, &on_edge));
+        if let Some(k) = first {
+            self.apply(u, v, cands[k], &changed, &on_edge);
+            return Some(u);
         }
-        if !beyond_reach {
-            // Refused by the tests alone: a wider reach changes nothing until the
-            // neighbourhood does.
-            self.dead
-                .insert((u as u32, v as u32), (self.version[u], self.version[v]));
-        }
+        // Refused by the tests alone, a wider reach changes nothing until the neighbourhood
+        // does; else not before it takes in the nearest of the points that were out of it.
+        let needed = cands
+            .iter()
+            .filter_map(|&p| self.out_of_reach(u, v, p, &changed, &on_edge))
+            .map(|x| {
+                self.index
+                    .closest_point(x)
+                    .map_or(f64::INFINITY, |(_, d)| d * (1.0 - 1e-12))
+            })
+            .fold(f64::INFINITY, f64::min);
+        self.refused.insert(
+            (u as u32, v as u32),
+            (self.version[u], self.version[v], needed),
+        );
         None
     }
 
@@ -635,21 +674,32 @@ impl<'a> State<'a> {
                 let c: Tri = self.tris[f as usize].map(|i| self.pos[i as usize]);
                 self.boxes[f as usize] = tri_aabb(&c);
             }
+            self.face_term[f as usize] = f64::NAN;
             self.bvh.update_item(f, &self.slots, &self.boxes);
         }
     }
 
-    /// Moves vertex `u` to `p` when every face around it passes the collapse tests (the same
-    /// exact tests, the vertex standing for both ends of the edge).
-    fn try_move(&mut self, u: usize, p: DVec3) -> bool {
-        let changed = self.vertex_faces[u].clone();
-        if !self.collapse_is_valid(u, u, p, &changed, &[]) {
+    /// Moves vertex `u` to the first of `ps` where every face around it passes the collapse
+    /// tests (the same exact tests, the vertex standing for both ends of the edge). The tests
+    /// of the candidates run on rayon's threads (most fail on a tight cage, so most are run
+    /// anyway); the first valid one in order wins, whatever the thread count.
+    fn try_moves(&mut self, u: usize, ps: &[DVec3]) -> bool {
+        let changed = &self.vertex_faces[u];
+        let first = if ps.len() == 1 {
+            self.collapse_is_valid(u, u, ps[0], changed, &[])
+                .then_some(0)
+        } else {
+            ps.par_iter()
+                .position_first(|&p| self.collapse_is_valid(u, u, p, changed, &[]))
+        };
+        let Some(k) = first else {
             return false;
-        }
-        self.pos[u] = p;
-        for &f in &changed {
+        };
+        self.pos[u] = ps[k];
+        for &f in &self.vertex_faces[u] {
             let c: Tri = self.tris[f as usize].map(|i| self.pos[i as usize]);
             self.boxes[f as usize] = tri_aabb(&c);
+            self.face_term[f as usize] = f64::NAN;
             self.bvh.update_item(f, &self.slots, &self.boxes);
         }
         true
@@ -723,16 +773,15 @@ impl<'a> State<'a> {
                 dirs.push(-n * cos_t + (t1 * phi.cos() + t2 * phi.sin()) * sin_t);
             }
         }
+        let mut ps = Vec::with_capacity(dirs.len() * (TIGHTEN_HALVINGS + 1));
         for dir in dirs {
             let mut t = len;
             for _ in 0..=TIGHTEN_HALVINGS {
-                if self.try_move(u, x + dir * t) {
-                    return true;
-                }
+                ps.push(x + dir * t);
                 t *= 0.5;
             }
         }
-        false
+        self.try_moves(u, &ps)
     }
 
     /// Tangential relaxation: every vertex moves toward the centroid of its neighbours within
@@ -753,7 +802,7 @@ impl<'a> State<'a> {
             }
             let c = nb.iter().map(|&w| self.pos[w as usize]).sum::<DVec3>() / nb.len() as f64;
             let d = (c - x) - n * n.dot(c - x);
-            if self.try_move(u, x + d) || self.try_move(u, x + d * 0.5) {
+            if self.try_moves(u, &[x + d, x + d * 0.5]) {
                 done += 1;
             }
         }
@@ -867,6 +916,8 @@ impl<'a> State<'a> {
         }
         self.tris[f as usize] = nf;
         self.tris[g as usize] = ng;
+        self.face_term[f as usize] = f64::NAN;
+        self.face_term[g as usize] = f64::NAN;
         self.vertex_faces[a as usize].retain(|&h| h != g);
         self.vertex_faces[b as usize].retain(|&h| h != f);
         for (v, h) in [(c, g), (d, f)] {
@@ -952,23 +1003,29 @@ impl<'a> State<'a> {
                     }
                 })
                 .collect();
-            let mut cons = Vec::new();
-            for (f, t) in self.tris.iter().enumerate() {
-                if self.face_alive[f] {
+            // Each face's contacts are independent of the others'; collected in face order, so
+            // the result does not depend on the thread count.
+            let cons: Vec<Contact> = (0..self.tris.len())
+                .into_par_iter()
+                .filter(|&f| self.face_alive[f])
+                .flat_map_iter(|f| {
+                    let t = self.tris[f];
                     let band = t
                         .iter()
                         .map(|&i| 2.0 * radius[i as usize])
                         .fold(0.0, f64::max);
-                    self.contacts(*t, band, DESCENT_GAP * self.need, &mut cons);
-                }
-            }
+                    let mut out = Vec::new();
+                    self.contacts(t, band, DESCENT_GAP * self.need, &mut out);
+                    out
+                })
+                .collect();
             let dx = hildreth(&cons, &g, &tau);
             let before = self.volume();
             let mut order: Vec<usize> = (0..n).filter(|&i| tau[i] > 0.0).collect();
             order.sort_by(|&a, &b| g[b].dot(dx[b]).total_cmp(&g[a].dot(dx[a])));
             for &i in &order {
                 let x = self.pos[i];
-                if self.try_move(i, x + dx[i]) || self.try_move(i, x + dx[i] * 0.5) {
+                if self.try_moves(i, &[x + dx[i], x + dx[i] * 0.5]) {
                     done += 1;
                 }
             }

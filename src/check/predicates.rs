@@ -486,6 +486,16 @@ pub fn tri_box_overlap(center: DVec3, half: DVec3, t: &Tri) -> bool {
         .map(|x| x.abs().max_element())
         .fold(half.max_element(), f64::max);
     const REL: f64 = 1e-12;
+    // The triangle's plane goes first among the 10 remaining axes: the callers' boxes are mostly
+    // near a face, not across it, and one axis is cheaper than nine.
+    let n = e[0].cross(e[1]);
+    let r = half.x * n.x.abs()
+        + half.y * n.y.abs()
+        + half.z * n.z.abs()
+        + REL * 3.0 * e[0].abs().element_sum() * e[1].abs().element_sum() * size;
+    if n.dot(v[0]).abs() > r {
+        return false;
+    }
     // The nine edge/axis cross products.
     for ei in e {
         for k in 0..3 {
@@ -504,14 +514,7 @@ pub fn tri_box_overlap(center: DVec3, half: DVec3, t: &Tri) -> bool {
             }
         }
     }
-    // The triangle's plane.
-    let n = e[0].cross(e[1]);
-    let r = half.x * n.x.abs()
-        + half.y * n.y.abs()
-        + half.z * n.z.abs()
-        + REL * 3.0 * e[0].abs().element_sum() * e[1].abs().element_sum() * size;
-    let s = n.dot(v[0]);
-    s.abs() <= r
+    true
 }
 
 #[cfg(test)]
