@@ -466,13 +466,39 @@ fn run(
         }
         None => DEFAULT_RESOLUTION,
     });
+    // A fine start chosen for a target may resolve what a coarse one closes: the holes of an
+    // open scan let the fill into the inside, and the cage wraps both sides of the surface, one
+    // handle per hole after the first. When no resolution from the start up matches the mesh's
+    // genus, coarser starts are searched below it.
+    let descend = opts.homeomorphic && wants_target && opts.resolution.is_none();
     let mut start = first;
+    let mut ceiling = opts.max_resolution.max(start);
     let mut tried = Vec::new();
     loop {
+        let search_range = Range {
+            start,
+            ceiling,
+            give_up: descend && start > DEFAULT_RESOLUTION,
+        };
         let result = search(
-            mesh, &index, &input, &fr, start, opts, sequence, &mut tm, &mut tried, t_all, progress,
+            mesh,
+            &index,
+            &input,
+            &fr,
+            search_range,
+            opts,
+            sequence,
+            &mut tm,
+            &mut tried,
+            t_all,
+            progress,
         );
         match result {
+            Ok(Some(cages)) => return Ok(cages),
+            Ok(None) => {
+                ceiling = start - 1;
+                start = (start * 2 / 3).max(DEFAULT_RESOLUTION);
+            }
             // A fine grid can split the mesh's parts into more cage components than a small
             // target leaves room for; a coarser start merges them. Only when the resolution
             // was not asked for.
@@ -480,9 +506,19 @@ fn run(
                 let _ = e;
                 start = (start * 2 / 3).max(8);
             }
-            other => return other,
+            Err(e) => return Err(e),
         }
     }
+}
+
+/// Resolutions a search may try: up from `start` to `ceiling` (further only for a target's
+/// vertex count). With `give_up`, a search whose cages never match the mesh's genus returns
+/// nothing rather than the last of them.
+#[derive(Clone, Copy)]
+struct Range {
+    start: usize,
+    ceiling: usize,
+    give_up: bool,
 }
 
 /// The largest vertex count asked for (a face target counted as vertices of a sphere), or 0.
@@ -496,29 +532,33 @@ fn largest_target(opts: &CageOptions, sequence: &[usize]) -> usize {
         .unwrap_or(0)
 }
 
-/// Raises the resolution from `n` until the voxel cage is big enough for the targets and, in
-/// homeomorphic mode, of the right genus; then finishes it.
+/// Raises the resolution from `range.start` until the voxel cage is big enough for the targets
+/// and, in homeomorphic mode, of the right genus; then finishes it.
 #[allow(clippy::too_many_arguments)]
 fn search(
     mesh: &TriMesh,
     index: &MeshIndex,
     input: &MeshFacts,
     fr: &Frame,
-    mut n: usize,
+    range: Range,
     opts: &CageOptions,
     sequence: &[usize],
     tm: &mut Timings,
     tried: &mut Vec<usize>,
     t_all: Instant,
     progress: &(dyn Fn(&str) + Sync),
-) -> Result<Vec<Cage>, Error> {
+) -> Result<Option<Vec<Cage>>, Error> {
+    let mut n = range.start;
     let largest_target = largest_target(opts, sequence);
     let wants_target = largest_target > 0;
     loop {
         tried.push(n);
         let attempt = voxel_cage(mesh, index, input, fr, n, opts, tm, progress)?;
         let big_enough = !wants_target || attempt.positions.len() >= largest_target;
-        let topology_done = !opts.homeomorphic || attempt.matches || n >= opts.max_resolution;
+        if range.give_up && opts.homeomorphic && !attempt.matches && n >= range.ceiling {
+            return Ok(None);
+        }
+        let topology_done = !opts.homeomorphic || attempt.matches || n >= range.ceiling;
         if big_enough && topology_done {
             let ctx = Finish {
                 mesh,
@@ -529,7 +569,7 @@ fn search(
                 t_all,
                 progress,
             };
-            return ctx.finish(attempt, *tm, sequence);
+            return ctx.finish(attempt, *tm, sequence).map(Some);
         }
         if !big_enough && n >= 1024 {
             return Err(Error::BadOption(format!(
@@ -542,7 +582,7 @@ fn search(
         // highest resolution asked; a target that needs more vertices may go past it.
         let step = (n / 5).max(1);
         n = if big_enough {
-            (n + step).min(opts.max_resolution)
+            (n + step).min(range.ceiling)
         } else {
             n + step
         };

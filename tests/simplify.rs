@@ -160,3 +160,30 @@ fn the_torus_cage_keeps_its_tunnel_open() {
         }
     }
 }
+
+/// An open scan keeps its genus at a target: the Stanford bunny's five holes let the fill into
+/// the inside at the fine start a target asks for, and the cage then wraps both sides of the
+/// surface (genus 4 at every resolution from 61 to 128). The search goes down to a resolution
+/// that closes them.
+#[test]
+fn an_open_scan_keeps_its_genus_at_a_target() {
+    let Some(dir) = common::shared_meshes() else {
+        return;
+    };
+    let mesh = cagegen::io::read_mesh(&dir.join("stanford-bunny.obj")).unwrap();
+    let input = facts(&mesh);
+    assert_eq!((input.genus, input.boundary_loops), (Some(0), 5));
+    let opts = CageOptions::default()
+        .with_homeomorphic(true)
+        .with_target_vertices(250);
+    let c = cage(&mesh, &opts).unwrap();
+    assert_eq!(c.mesh.positions.len(), 250);
+    let r = check(
+        &mesh,
+        &c.mesh,
+        &CheckOptions::default().with_margin(c.report.margin),
+    );
+    assert!(r.valid, "{:?}", r.reasons);
+    let f = facts(&c.mesh);
+    assert_eq!((f.components, f.genus), (1, Some(0)));
+}
