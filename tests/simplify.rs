@@ -10,12 +10,9 @@ fn targets_are_met_exactly_and_every_cage_is_valid() {
     let Some(dir) = common::shared_meshes() else {
         return;
     };
-    for (file, genus) in [
-        ("Kitten.off", 1),
-        ("torus.STL", 1),
-        ("bones.off", 0),
-        ("fandisk.obj", 0),
-    ] {
+    // Two meshes here (a handle, and 26 parts wrapped as one) to keep the default run short;
+    // every shared mesh is in the ignored sweep at the end.
+    for (file, genus) in [("Kitten.off", 1), ("bones.off", 0)] {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
         let opts = CageOptions::default().with_homeomorphic(true);
         let cages = cage_sequence(&mesh, &opts, &[250, 100], &|_| {}).unwrap();
@@ -186,4 +183,47 @@ fn an_open_scan_keeps_its_genus_at_a_target() {
     assert!(r.valid, "{:?}", r.reasons);
     let f = facts(&c.mesh);
     assert_eq!((f.components, f.genus), (1, Some(0)));
+}
+
+/// Issue 8's sweep: on every shared mesh, the homeomorphic sequence of 1000, 250 and 100
+/// vertices meets each count exactly, every cage is valid, and each has the genus of the mesh
+/// (summed over the parts, where the mesh's genus is defined). About 20 minutes on 2 cores, so
+/// not part of the default run: `cargo test --release --test simplify -- --ignored`, or
+/// `scripts/targets.sh` for the README's table with a second, independent checker.
+#[test]
+#[ignore = "about 20 minutes; run with --ignored"]
+fn every_shared_mesh_meets_1000_250_and_100_vertices() {
+    let Some(dir) = common::shared_meshes() else {
+        return;
+    };
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    let files: Vec<&str> = manifest["meshes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["file"].as_str().unwrap())
+        .collect();
+    assert_eq!(files.len(), 14);
+    let targets = [1000, 250, 100];
+    for file in files {
+        let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
+        let genus = facts(&mesh).genus;
+        let opts = CageOptions::default().with_homeomorphic(true);
+        let cages = cage_sequence(&mesh, &opts, &targets, &|_| {}).unwrap();
+        assert_eq!(cages.len(), 3, "{file}");
+        for (c, want) in cages.iter().zip(targets) {
+            assert_eq!(c.mesh.positions.len(), want, "{file}");
+            let r = check(
+                &mesh,
+                &c.mesh,
+                &CheckOptions::default().with_margin(c.report.margin),
+            );
+            assert!(r.valid, "{file} at {want}: {:?}", r.reasons);
+            if genus.is_some() {
+                assert_eq!(facts(&c.mesh).genus, genus, "{file} at {want}");
+            }
+        }
+        eprintln!("{file}: 1000, 250 and 100 vertices, valid");
+    }
 }
