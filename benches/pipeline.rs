@@ -2,9 +2,10 @@
 //! meshes made from a real one by midpoint subdivision (the same surface, four times the
 //! triangles per level).
 //!
-//! `cargo bench --bench pipeline` runs the standard set; `-- --quick` a small one; `-- --mesh
-//! FILE --resolution N [--subdivide K] [--runs R]` one configuration. Each configuration runs in
-//! a child process so its peak memory (VmHWM) is its own. Times are medians over the runs.
+//! `cargo bench --bench pipeline` runs the standard set; `-- --quick` a small one; `-- --targets`
+//! the README's 250-vertex cages alone; `-- --mesh FILE --resolution N [--subdivide K] [--runs R]`
+//! or `-- --mesh FILE --target N [--runs R]` one configuration. Each configuration runs in a
+//! child process so its peak memory (VmHWM) is its own. Times are medians over the runs.
 
 use cagegen::io::{read_mesh, write_mesh, Faces};
 use cagegen::{cage, CageOptions, TriMesh};
@@ -168,6 +169,40 @@ fn child(mesh_path: &Path, resolution: usize, subdivide_levels: usize, runs: usi
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A homeomorphic cage of exactly `target` vertices (the README's tightness table); prints one
+/// result line.
+fn target_child(mesh_path: &Path, target: usize, runs: usize) {
+    let mesh = read_mesh(mesh_path).expect("readable mesh");
+    let opts = CageOptions::default()
+        .with_homeomorphic(true)
+        .with_target_vertices(target);
+    let (mut total, mut simplify, mut cpu) = (Vec::new(), Vec::new(), Vec::new());
+    let mut last = None;
+    for _ in 0..runs {
+        let (t, c0) = (Instant::now(), cpu_seconds());
+        let c = cage(&mesh, &opts).expect("cage");
+        total.push(t.elapsed().as_secs_f64());
+        cpu.push(cpu_seconds() - c0);
+        simplify.push(c.report.seconds.simplify);
+        last = Some(c.report);
+    }
+    let r = last.unwrap();
+    let t = r.check.tightness;
+    println!(
+        "TARGET mesh={} triangles={} target={target} cage_vertices={} valid={} volume_ratio={:.4} hausdorff={:.4} median_seconds={:.2} median_simplify={:.2} median_cpu_seconds={:.2} peak_mb={:.0}",
+        mesh_path.file_name().unwrap().to_string_lossy(),
+        mesh.triangles.len(),
+        r.cage_vertices,
+        r.check.valid,
+        t.volume_ratio.unwrap_or(f64::NAN),
+        t.hausdorff,
+        median(total),
+        median(simplify),
+        median(cpu),
+        peak_memory_mb()
+    );
+}
+
 /// The checker alone (mesh index included) on a mesh and a cage made for it.
 fn check_only(mesh_path: &Path, resolution: usize, subdivide_levels: usize, runs: usize) {
     let mut mesh = read_mesh(mesh_path).expect("readable mesh");
@@ -208,7 +243,9 @@ fn main() {
             .unwrap_or(32);
         let sub = get("--subdivide").and_then(|s| s.parse().ok()).unwrap_or(0);
         let runs = get("--runs").and_then(|s| s.parse().ok()).unwrap_or(5);
-        if args.iter().any(|a| a == "--check-only") {
+        if let Some(target) = get("--target").and_then(|s| s.parse().ok()) {
+            target_child(Path::new(mesh), target, runs);
+        } else if args.iter().any(|a| a == "--check-only") {
             check_only(Path::new(mesh), res, sub, runs);
         } else {
             child(Path::new(mesh), res, sub, runs);
@@ -223,8 +260,41 @@ fn main() {
         return;
     }
     let quick = args.iter().any(|a| a == "--quick");
+    let targets_only = args.iter().any(|a| a == "--targets");
     let mut configs: Vec<(String, usize, usize, usize)> = Vec::new();
     let exe = std::env::current_exe().unwrap();
+    // Target mode: the five meshes of the README's tightness table at 250 vertices.
+    if !quick {
+        for m in [
+            "torus.STL",
+            "fandisk.obj",
+            "Kitten.off",
+            "elephant.obj",
+            "horse.ply",
+        ] {
+            let out = Command::new(&exe)
+                .args([
+                    "--mesh",
+                    dir.join(m).to_str().unwrap(),
+                    "--target",
+                    "250",
+                    "--runs",
+                    "3",
+                ])
+                .output()
+                .expect("child runs");
+            print!("{}", String::from_utf8_lossy(&out.stdout));
+            if !out.status.success() {
+                eprintln!(
+                    "{m} at 250 vertices: {}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+        }
+        if targets_only {
+            return;
+        }
+    }
     // The checker: a 1M-triangle mesh (igea subdivided once) against a cage of about 5k
     // vertices (resolution 40).
     if !quick {

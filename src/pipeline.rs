@@ -533,7 +533,8 @@ fn largest_target(opts: &CageOptions, sequence: &[usize]) -> usize {
 }
 
 /// Raises the resolution from `range.start` until the voxel cage is big enough for the targets
-/// and, in homeomorphic mode, of the right genus; then finishes it.
+/// and, in homeomorphic mode, of the right genus; then finishes it. `None` when `range.give_up`
+/// and no cage up to the ceiling had the mesh's genus.
 #[allow(clippy::too_many_arguments)]
 fn search(
     mesh: &TriMesh,
