@@ -187,11 +187,11 @@ fn an_open_scan_keeps_its_genus_at_a_target() {
 
 /// Issue 8's sweep: on every shared mesh, the homeomorphic sequence of 1000, 250 and 100
 /// vertices meets each count exactly, every cage is valid, and each has the genus of the mesh
-/// (summed over the parts, where the mesh's genus is defined). About 20 minutes on 2 cores, so
+/// (summed over the parts, where the mesh's genus is defined). About 13 minutes on 2 cores, so
 /// not part of the default run: `cargo test --release --test simplify -- --ignored`, or
 /// `scripts/targets.sh` for the README's table with a second, independent checker.
 #[test]
-#[ignore = "about 20 minutes; run with --ignored"]
+#[ignore = "about 13 minutes; run with --ignored"]
 fn every_shared_mesh_meets_1000_250_and_100_vertices() {
     let Some(dir) = common::shared_meshes() else {
         return;
