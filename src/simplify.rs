@@ -1225,4 +1225,56 @@ mod tests {
         let dx = hildreth(&cons, &[-DVec3::X, DVec3::ZERO], &[1.0, 1.0]);
         assert_eq!(dx, vec![DVec3::X, DVec3::ZERO]);
     }
+
+    /// A torus about the z axis (radii 1 and 0.35), `n` x `m` quads split in two.
+    fn torus(n: u32, m: u32) -> crate::TriMesh {
+        let mut positions = Vec::new();
+        let mut triangles = Vec::new();
+        for i in 0..n {
+            let u = std::f64::consts::TAU * i as f64 / n as f64;
+            for j in 0..m {
+                let v = std::f64::consts::TAU * j as f64 / m as f64;
+                let r = 1.0 + 0.35 * v.cos();
+                positions.push([r * u.cos(), r * u.sin(), 0.35 * v.sin()]);
+                let at = |a: u32, b: u32| (a % n) * m + b % m;
+                let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+                triangles.push([a, b, c]);
+                triangles.push([a, c, d]);
+            }
+        }
+        crate::TriMesh {
+            positions,
+            triangles,
+        }
+    }
+
+    /// The joint descent on its own, from the smoothed voxel cage: its steps are linearised
+    /// and Hildreth's solve is stopped early, so only the exact tests under which each vertex
+    /// moves keep the cage valid. The independent check of the result, at the same margin,
+    /// says they do, and the volume goes down.
+    #[test]
+    fn the_descent_keeps_the_cage_valid_and_lowers_its_volume() {
+        let mesh = torus(64, 24);
+        let c = crate::cage(&mesh, &crate::CageOptions::default().with_resolution(14)).unwrap();
+        let margin = c.report.margin;
+        let index = MeshIndex::new(&mesh);
+        let pos: Vec<DVec3> = c.mesh.positions.iter().map(|&p| DVec3::from(p)).collect();
+        let mut st = State::new(&pos, &c.mesh.triangles, &index, margin);
+        let before = st.volume();
+        let moved = st.descend(DESCENT_STEPS);
+        assert!(moved > 0);
+        assert!(st.volume() < 0.99 * before, "{} -> {}", before, st.volume());
+        let (p, t) = st.compact();
+        let cage = crate::TriMesh {
+            positions: p.iter().map(|p| p.to_array()).collect(),
+            triangles: t,
+        };
+        let r = crate::check(
+            &mesh,
+            &cage,
+            &crate::CheckOptions::default().with_margin(margin),
+        );
+        assert!(r.valid, "{:?}", r.reasons);
+        assert!(r.enclosure.min_gap >= margin);
+    }
 }
