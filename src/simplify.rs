@@ -371,12 +371,7 @@ impl<'a> State<'a> {
 
     /// Whether every changed face stays within the reach of the mesh after the collapse of
     /// (`u`, `v`) to `p`, measured at the new vertex, the faces' centroids and the midpoints of
-    /// their new edges.
-    fn within_reach(&self, u: usize, v: usize, p: DVec3, changed: &[u32], on_edge: &[u32]) -> bool {
-        self.out_of_reach(u, v, p, changed, on_edge).is_none()
-    }
-
-    /// The first point of [`State::within_reach`] beyond the reach, if any.
+    /// their new edges: `None` when it does, else the first of those points out of reach.
     fn out_of_reach(
         &self,
         u: usize,
@@ -542,20 +537,23 @@ impl<'a> State<'a> {
         // The first candidate within reach that passes the tests, as in a loop over them; the
         // tests run on rayon's threads.
         let cands = self.candidates(u, v);
-        let reach = |p: DVec3| self.within_reach(u, v, p, &changed, &on_edge);
-        let first = cands
+        let far: Vec<Option<DVec3>> = cands
             .par_iter()
-            .position_first(|&p| reach(p) && self.collapse_is_valid(u, v, p, &changed, &on_edge));
+            .map(|&p| self.out_of_reach(u, v, p, &changed, &on_edge))
+            .collect();
+        let first = cands.par_iter().zip(&far).position_first(|(&p, far)| {
+            far.is_none() && self.collapse_is_valid(u, v, p, &changed, &on_edge)
+        });
         if let Some(k) = first {
             self.apply(u, v, cands[k], &changed, &on_edge);
             return Some(u);
         }
         // Refused by the tests alone, a wider reach changes nothing until the neighbourhood
         // does; else not before it takes in the nearest of the points that were out of it.
-        let needed = cands
+        let needed = far
             .iter()
-            .filter_map(|&p| self.out_of_reach(u, v, p, &changed, &on_edge))
-            .map(|x| {
+            .flatten()
+            .map(|&x| {
                 self.index
                     .closest_point(x)
                     .map_or(f64::INFINITY, |(_, d)| d * (1.0 - 1e-12))
