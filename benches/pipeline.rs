@@ -272,24 +272,9 @@ fn main() {
             "elephant.obj",
             "horse.ply",
         ] {
-            let out = Command::new(&exe)
-                .args([
-                    "--mesh",
-                    dir.join(m).to_str().unwrap(),
-                    "--target",
-                    "250",
-                    "--runs",
-                    "3",
-                ])
-                .output()
-                .expect("child runs");
-            print!("{}", String::from_utf8_lossy(&out.stdout));
-            if !out.status.success() {
-                eprintln!(
-                    "{m} at 250 vertices: {}",
-                    String::from_utf8_lossy(&out.stderr)
-                );
-            }
+            let mesh = dir.join(m);
+            let args = ["--target", "250", "--runs", "3"];
+            run_child(&exe, &mesh, &args, &format!("{m} at 250 vertices"));
         }
         if targets_only {
             return;
@@ -298,21 +283,16 @@ fn main() {
     // The checker: a 1M-triangle mesh (igea subdivided once) against a cage of about 5k
     // vertices (resolution 40).
     if !quick {
-        let out = Command::new(&exe)
-            .args([
-                "--mesh",
-                dir.join("igea.obj").to_str().unwrap(),
-                "--resolution",
-                "40",
-                "--subdivide",
-                "1",
-                "--runs",
-                "5",
-                "--check-only",
-            ])
-            .output()
-            .expect("child runs");
-        print!("{}", String::from_utf8_lossy(&out.stdout));
+        let args = [
+            "--resolution",
+            "40",
+            "--subdivide",
+            "1",
+            "--runs",
+            "5",
+            "--check-only",
+        ];
+        run_child(&exe, &dir.join("igea.obj"), &args, "the checker on igea");
     }
     if quick {
         configs.push(("elk.off".into(), 16, 0, 3));
@@ -335,22 +315,30 @@ fn main() {
         }
     }
     for (m, res, sub, runs) in configs {
-        let out = Command::new(&exe)
-            .args([
-                "--mesh",
-                dir.join(&m).to_str().unwrap(),
-                "--resolution",
-                &res.to_string(),
-                "--subdivide",
-                &sub.to_string(),
-                "--runs",
-                &runs.to_string(),
-            ])
-            .output()
-            .expect("child runs");
-        print!("{}", String::from_utf8_lossy(&out.stdout));
-        if !out.status.success() {
-            eprintln!("{m} at {res}: {}", String::from_utf8_lossy(&out.stderr));
-        }
+        let (res_s, sub_s, runs_s) = (res.to_string(), sub.to_string(), runs.to_string());
+        let args = [
+            "--resolution",
+            &res_s,
+            "--subdivide",
+            &sub_s,
+            "--runs",
+            &runs_s,
+        ];
+        run_child(&exe, &dir.join(&m), &args, &format!("{m} at {res}"));
+    }
+}
+
+/// Runs one configuration of this bench in a child process (`--mesh mesh` and `args`), passing
+/// its result lines on and its error output, named by `what`, when it fails.
+fn run_child(exe: &Path, mesh: &Path, args: &[&str], what: &str) {
+    let out = Command::new(exe)
+        .arg("--mesh")
+        .arg(mesh)
+        .args(args)
+        .output()
+        .expect("child runs");
+    print!("{}", String::from_utf8_lossy(&out.stdout));
+    if !out.status.success() {
+        eprintln!("{what}: {}", String::from_utf8_lossy(&out.stderr));
     }
 }

@@ -502,8 +502,7 @@ fn run(
             // A fine grid can split the mesh's parts into more cage components than a small
             // target leaves room for; a coarser start merges them. Only when the resolution
             // was not asked for.
-            Err(Error::Simplify(e)) if opts.resolution.is_none() && start > 8 => {
-                let _ = e;
+            Err(Error::Simplify(_)) if opts.resolution.is_none() && start > 8 => {
                 start = (start * 2 / 3).max(8);
             }
             Err(e) => return Err(e),

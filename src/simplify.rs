@@ -400,6 +400,15 @@ impl<'a> State<'a> {
         None
     }
 
+    /// The faces at `u` or `v`, sorted.
+    fn faces_around(&self, u: usize, v: usize) -> Vec<u32> {
+        let mut faces: Vec<u32> = self.vertex_faces[u].clone();
+        faces.extend(self.vertex_faces[v].iter().copied());
+        faces.sort_unstable();
+        faces.dedup();
+        faces
+    }
+
     fn neighbours(&self, v: usize) -> Vec<u32> {
         let mut n: Vec<u32> = self.vertex_faces[v]
             .iter()
@@ -470,10 +479,7 @@ impl<'a> State<'a> {
         let Some(&p) = self.candidates(u, v).first() else {
             return f64::INFINITY;
         };
-        let mut faces: Vec<u32> = self.vertex_faces[u].clone();
-        faces.extend(self.vertex_faces[v].iter().copied());
-        faces.sort_unstable();
-        faces.dedup();
+        let faces = self.faces_around(u, v);
         // The centroids are close together: each query starts from the last one's face.
         let mut hint = None;
         let index = self.index;
@@ -530,10 +536,7 @@ impl<'a> State<'a> {
         if nu.len() + nv.len() - 4 > MAX_VALENCE {
             return None;
         }
-        let mut changed: Vec<u32> = self.vertex_faces[u].clone();
-        changed.extend(self.vertex_faces[v].iter().copied());
-        changed.sort_unstable();
-        changed.dedup();
+        let changed = self.faces_around(u, v);
         // The first candidate within reach that passes the tests, as in a loop over them; the
         // tests run on rayon's threads.
         let cands = self.candidates(u, v);
@@ -649,7 +652,6 @@ impl<'a> State<'a> {
             for &x in &self.tris[f as usize] {
                 self.vertex_faces[x as usize].retain(|&g| g != f);
             }
-            self.boxes[f as usize] = Aabb::EMPTY;
         }
         for f in std::mem::take(&mut self.vertex_faces[v]) {
             for x in self.tris[f as usize].iter_mut() {
@@ -668,13 +670,21 @@ impl<'a> State<'a> {
         self.version[u] += 1;
         self.version[v] += 1;
         for &f in changed {
-            if self.face_alive[f as usize] {
-                let c: Tri = self.tris[f as usize].map(|i| self.pos[i as usize]);
-                self.boxes[f as usize] = tri_aabb(&c);
-            }
-            self.face_term[f as usize] = f64::NAN;
-            self.bvh.update_item(f, &self.slots, &self.boxes);
+            self.refresh_face(f);
         }
+    }
+
+    /// After face `f` changed (a corner moved, was renamed or the face died): its box in the
+    /// cage's hierarchy (empty once dead) and its cached distance term.
+    fn refresh_face(&mut self, f: u32) {
+        let f = f as usize;
+        self.boxes[f] = if self.face_alive[f] {
+            tri_aabb(&self.tris[f].map(|i| self.pos[i as usize]))
+        } else {
+            Aabb::EMPTY
+        };
+        self.face_term[f] = f64::NAN;
+        self.bvh.update_item(f as u32, &self.slots, &self.boxes);
     }
 
     /// Moves vertex `u` to the first of `ps` where every face around it passes the collapse
@@ -683,22 +693,15 @@ impl<'a> State<'a> {
     /// anyway); the first valid one in order wins, whatever the thread count.
     fn try_moves(&mut self, u: usize, ps: &[DVec3]) -> bool {
         let changed = &self.vertex_faces[u];
-        let first = if ps.len() == 1 {
-            self.collapse_is_valid(u, u, ps[0], changed, &[])
-                .then_some(0)
-        } else {
-            ps.par_iter()
-                .position_first(|&p| self.collapse_is_valid(u, u, p, changed, &[]))
-        };
-        let Some(k) = first else {
+        let Some(k) = ps
+            .par_iter()
+            .position_first(|&p| self.collapse_is_valid(u, u, p, changed, &[]))
+        else {
             return false;
         };
         self.pos[u] = ps[k];
-        for &f in &self.vertex_faces[u] {
-            let c: Tri = self.tris[f as usize].map(|i| self.pos[i as usize]);
-            self.boxes[f as usize] = tri_aabb(&c);
-            self.face_term[f as usize] = f64::NAN;
-            self.bvh.update_item(f, &self.slots, &self.boxes);
+        for k in 0..self.vertex_faces[u].len() {
+            self.refresh_face(self.vertex_faces[u][k]);
         }
         true
     }
@@ -914,8 +917,6 @@ impl<'a> State<'a> {
         }
         self.tris[f as usize] = nf;
         self.tris[g as usize] = ng;
-        self.face_term[f as usize] = f64::NAN;
-        self.face_term[g as usize] = f64::NAN;
         self.vertex_faces[a as usize].retain(|&h| h != g);
         self.vertex_faces[b as usize].retain(|&h| h != f);
         for (v, h) in [(c, g), (d, f)] {
@@ -924,9 +925,7 @@ impl<'a> State<'a> {
             vf.sort_unstable();
         }
         for h in changed {
-            let cr: Tri = self.tris[h as usize].map(p);
-            self.boxes[h as usize] = tri_aabb(&cr);
-            self.bvh.update_item(h, &self.slots, &self.boxes);
+            self.refresh_face(h);
         }
         true
     }
@@ -1012,9 +1011,7 @@ impl<'a> State<'a> {
                         .iter()
                         .map(|&i| 2.0 * radius[i as usize])
                         .fold(0.0, f64::max);
-                    let mut out = Vec::new();
-                    self.contacts(t, band, DESCENT_GAP * self.need, &mut out);
-                    out
+                    self.contacts(t, band, DESCENT_GAP * self.need)
                 })
                 .collect();
             let dx = hildreth(&cons, &g, &tau);
@@ -1037,20 +1034,20 @@ impl<'a> State<'a> {
         done
     }
 
-    /// Appends the descent's constraints for face `t` (corners in cage order): mesh points
+    /// The descent's constraints for face `t` (corners in cage order): mesh points
     /// behind the face within `band` of it, with the closest point of the face to each, must
     /// stay `gap` away along the direction between the two, to first order in the corners'
     /// displacements. Two kinds of mesh points, each kept only as the nearest in each of 16
     /// parts of the face (a barycentric grid) and overall: mesh vertices (dense meshes), and the
     /// mesh's closest points to 15 points of the face (coarse meshes, whose faces come nearer
     /// between their vertices).
-    fn contacts(&self, t: [u32; 3], band: f64, gap: f64, out: &mut Vec<Contact>) {
+    fn contacts(&self, t: [u32; 3], band: f64, gap: f64) -> Vec<Contact> {
         const K: usize = 4;
         let c: Tri = t.map(|i| self.pos[i as usize]);
         let cr = (c[1] - c[0]).cross(c[2] - c[0]);
         let a2 = cr.length_squared();
         if a2 == 0.0 {
-            return;
+            return Vec::new();
         }
         let band = band + gap;
         let nn = cr / a2.sqrt();
@@ -1112,15 +1109,15 @@ impl<'a> State<'a> {
             }
         }
         let nearest = best[K * K].0;
-        for &(d, w, u) in &best[..K * K] {
-            if d < nearest + band {
-                out.push(Contact {
-                    corners: t,
-                    a: w.map(|x| u * x),
-                    rhs: gap - d,
-                });
-            }
-        }
+        best[..K * K]
+            .iter()
+            .filter(|&&(d, _, _)| d < nearest + band)
+            .map(|&(d, w, u)| Contact {
+                corners: t,
+                a: w.map(|x| u * x),
+                rhs: gap - d,
+            })
+            .collect()
     }
 
     fn compact(&self) -> (Vec<DVec3>, Vec<[u32; 3]>) {

@@ -3,7 +3,16 @@
 
 mod common;
 use cagegen::mesh::facts;
-use cagegen::{cage, cage_sequence, check, CageOptions, CheckOptions};
+use cagegen::{cage, cage_sequence, check, Cage, CageOptions, CheckOptions, CheckReport, TriMesh};
+
+/// The public checker's verdict on a cage, at the margin the pipeline kept.
+fn check_at_margin(mesh: &TriMesh, c: &Cage) -> CheckReport {
+    check(
+        mesh,
+        &c.mesh,
+        &CheckOptions::default().with_margin(c.report.margin),
+    )
+}
 
 #[test]
 fn targets_are_met_exactly_and_every_cage_is_valid() {
@@ -20,11 +29,7 @@ fn targets_are_met_exactly_and_every_cage_is_valid() {
         for (c, want) in cages.iter().zip([250, 100]) {
             assert_eq!(c.mesh.positions.len(), want, "{file}");
             assert_eq!(c.report.cage_vertices, want);
-            let r = check(
-                &mesh,
-                &c.mesh,
-                &CheckOptions::default().with_margin(c.report.margin),
-            );
+            let r = check_at_margin(&mesh, c);
             assert!(r.valid, "{file} at {want}: {:?}", r.reasons);
             let f = facts(&c.mesh);
             if file != "bones.off" {
@@ -175,11 +180,7 @@ fn an_open_scan_keeps_its_genus_at_a_target() {
         .with_target_vertices(250);
     let c = cage(&mesh, &opts).unwrap();
     assert_eq!(c.mesh.positions.len(), 250);
-    let r = check(
-        &mesh,
-        &c.mesh,
-        &CheckOptions::default().with_margin(c.report.margin),
-    );
+    let r = check_at_margin(&mesh, &c);
     assert!(r.valid, "{:?}", r.reasons);
     let f = facts(&c.mesh);
     assert_eq!((f.components, f.genus), (1, Some(0)));
@@ -214,11 +215,7 @@ fn every_shared_mesh_meets_1000_250_and_100_vertices() {
         assert_eq!(cages.len(), 3, "{file}");
         for (c, want) in cages.iter().zip(targets) {
             assert_eq!(c.mesh.positions.len(), want, "{file}");
-            let r = check(
-                &mesh,
-                &c.mesh,
-                &CheckOptions::default().with_margin(c.report.margin),
-            );
+            let r = check_at_margin(&mesh, c);
             assert!(r.valid, "{file} at {want}: {:?}", r.reasons);
             if genus.is_some() {
                 assert_eq!(facts(&c.mesh).genus, genus, "{file} at {want}");
