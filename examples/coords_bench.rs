@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 use std::time::Instant;
 
 use cagegen::coords::{green_weights, mean_value_weights, CoordsOptions};
-use cagegen::mesh::TriMesh;
+use cagegen::TriMesh;
 
 /// A torus of `n_major x n_minor` quads, split into outward-oriented triangles.
 fn torus(n_major: usize, n_minor: usize, big_r: f64, small_r: f64) -> TriMesh {

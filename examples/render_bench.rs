@@ -7,8 +7,8 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use cagegen::mesh::TriMesh;
 use cagegen::render::{render, RenderOptions};
+use cagegen::TriMesh;
 
 /// Unit icosphere after `levels` midpoint subdivisions: 20 * 4^levels triangles, outward.
 fn icosphere(levels: u32, radius: f64) -> TriMesh {

@@ -91,9 +91,9 @@ pub fn decode(data: &[u8]) -> Option<(TriMesh, CageOptions)> {
         .map(|t| [t[0], t[1], t[2]].map(|b| (b as usize % nv) as u32))
         .collect();
     let frame = if flags & 1 == 0 {
-        cagegen::frame::FrameKind::Pca
+        cagegen::FrameKind::Pca
     } else {
-        cagegen::frame::FrameKind::Axis
+        cagegen::FrameKind::Axis
     };
     let opts = CageOptions::default()
         .with_resolution(4 + r as usize % 5)
@@ -122,13 +122,9 @@ pub fn check_pipeline(data: &[u8]) {
             let mut o = CheckOptions::default().with_margin(c.report.margin);
             o.samples = 64;
             let r = cagegen::check(&mesh, &c.mesh, &o);
-            assert!(
-                r.valid,
-                "cage returned but check says: {}",
-                r.reasons.join("; ")
-            );
+            assert!(r.valid, "cage returned but check says: {:?}", r.failures);
         }
-        Err(cagegen::Error::Bug(m)) => {
+        Err(cagegen::Error::Bug { message: m }) => {
             if std::env::var_os("CAGEGEN_FUZZ_SKIP_KNOWN").is_some()
                 && margin_below_ulps(&mesh, &opts)
             {
@@ -154,6 +150,10 @@ fn margin_below_ulps(mesh: &TriMesh, opts: &CageOptions) -> bool {
         }
     }
     let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
-    let margin = opts.margin * extent / opts.resolution.unwrap_or(16) as f64;
+    let margin = opts.margin * extent
+        / (match opts.resolution {
+            cagegen::Resolution::Voxels(n) => n,
+            _ => 16,
+        }) as f64;
     margin < 64.0 * f64::EPSILON * big
 }

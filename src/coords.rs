@@ -22,6 +22,8 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 use rayon::prelude::*;
 
+use crate::geom::predicates::closest_point_triangle_bary;
+use crate::geom::winding::solid_angle;
 use crate::mesh::TriMesh;
 
 const FOUR_PI: f64 = 4.0 * std::f64::consts::PI;
@@ -488,8 +490,7 @@ impl Cage {
             if h.abs() > self.tol {
                 continue;
             }
-            let (cp, bary) =
-                closest_point_on_triangle(x, self.pos[t[0]], self.pos[t[1]], self.pos[t[2]]);
+            let (cp, bary) = closest_point_triangle_bary(x, &t.map(|i| self.pos[i]));
             let dist = (cp - x).length();
             if dist <= self.tol && best.is_none_or(|(d, _, _)| dist < d) {
                 best = Some((dist, f, bary));
@@ -497,60 +498,6 @@ impl Cage {
         }
         best.map(|(_, f, b)| (f, b))
     }
-}
-
-/// Closest point of triangle `abc` to `p` and its barycentric coordinates (Ericson, Real-Time
-/// Collision Detection, 5.1.5: Voronoi regions of the vertices, then the edges, then the face).
-fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> (DVec3, [f64; 3]) {
-    let ab = b - a;
-    let ac = c - a;
-    let ap = p - a;
-    let d1 = ab.dot(ap);
-    let d2 = ac.dot(ap);
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return (a, [1.0, 0.0, 0.0]);
-    }
-    let bp = p - b;
-    let d3 = ab.dot(bp);
-    let d4 = ac.dot(bp);
-    if d3 >= 0.0 && d4 <= d3 {
-        return (b, [0.0, 1.0, 0.0]);
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        let v = d1 / (d1 - d3);
-        return (a + v * ab, [1.0 - v, v, 0.0]);
-    }
-    let cp = p - c;
-    let d5 = ab.dot(cp);
-    let d6 = ac.dot(cp);
-    if d6 >= 0.0 && d5 <= d6 {
-        return (c, [0.0, 0.0, 1.0]);
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        let w = d2 / (d2 - d6);
-        return (a + w * ac, [1.0 - w, 0.0, w]);
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return (b + w * (c - b), [0.0, 1.0 - w, w]);
-    }
-    let denom = 1.0 / (va + vb + vc);
-    let v = vb * denom;
-    let w = vc * denom;
-    (a + ab * v + ac * w, [1.0 - v - w, v, w])
-}
-
-/// Signed solid angle of a triangle seen from the origin, from the corner vectors `v`, their
-/// lengths `r` and the exact-as-possible determinant `det = v0 . (v1 x v2)` (Van Oosterom and
-/// Strackee 1983). `atan2` keeps the full range `(-2π, 2π]` and the accuracy near a face.
-#[inline]
-fn solid_angle(v: &[DVec3; 3], r: &[f64; 3], det: f64) -> f64 {
-    let denom =
-        r[0] * r[1] * r[2] + v[0].dot(v[1]) * r[2] + v[0].dot(v[2]) * r[1] + v[1].dot(v[2]) * r[0];
-    2.0 * det.atan2(denom)
 }
 
 /// Problems with one query point, turned into errors with the point's index afterwards so the
@@ -756,8 +703,7 @@ fn mvc_row(
                 } else if h2 >= THIN_FACE * hi2 {
                     false
                 } else {
-                    let (cp, _) =
-                        closest_point_on_triangle(x, c.pos[t[0]], c.pos[t[1]], c.pos[t[2]]);
+                    let (cp, _) = closest_point_triangle_bary(x, &t.map(|i| c.pos[i]));
                     h2 < THIN_FACE * ((cp - x).length_squared() - h2)
                 }
             };

@@ -9,11 +9,12 @@
 use crate::mesh::TriMesh;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How the grid is oriented.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum FrameKind {
     /// Principal axes of the area-weighted surface covariance.
     #[default]

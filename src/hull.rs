@@ -19,6 +19,7 @@
 //! extreme points even for grids and repeated cube corners. Floating point only ranks candidates
 //! (which point to add next) and never decides the shape.
 
+use crate::geom::plane::Plane;
 use crate::mesh::TriMesh;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -185,76 +186,8 @@ fn collinear(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> bool {
 }
 
 #[inline]
-fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-#[inline]
 fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-/// A face's corners and its plane, prepared for the static filter in front of [`height`].
-///
-/// `side(q)` is [`height`] of `q` over the triangle, exact in sign. `estimate(q)` evaluates
-/// `w . (u x v)` with `u = b - a`, `v = c - a`, `w = q - a`, with the operation structure of the
-/// first stage of Shewchuk's `orient3d` (a Laplace expansion of a 3x3 determinant whose entries
-/// are rounded differences of inputs), whose error is below `(7 + 56 eps) eps` times the permanent
-/// `sum_i |w_i| (|u_j v_k| + |u_k v_j|)`, `eps = 2^-53` (Shewchuk, "Adaptive precision
-/// floating-point arithmetic and fast robust geometric predicates", DCG 18(3), 1997,
-/// doi:10.1007/PL00009321). `bound` replaces each `|w_i|` by its largest value over the input's
-/// bounding box (rounding is monotone) and the constant by `32 eps`, so whenever
-/// `|estimate| > bound` the estimate has the sign of the exact determinant; otherwise `orient3d`
-/// itself is asked. Being static, the bound is computed once per face, not per query. The
-/// corners are stored with the plane so that neither the test nor building the neighbouring cone
-/// faces has to fetch points from the (large, randomly accessed) input.
-#[derive(Clone, Copy, Debug, Default)]
-struct Plane {
-    corners: [[f64; 3]; 3],
-    n: [f64; 3],
-    bound: f64,
-}
-
-impl Plane {
-    /// `lo`/`hi`: bounding box of every point that will be tested against this plane.
-    fn new(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> Plane {
-        let u = sub(b, a);
-        let v = sub(c, a);
-        let prods = [
-            (u[1] * v[2], u[2] * v[1]),
-            (u[2] * v[0], u[0] * v[2]),
-            (u[0] * v[1], u[1] * v[0]),
-        ];
-        let n = prods.map(|(p, q)| p - q);
-        let perm = (0..3)
-            .map(|i| {
-                // Rounding is monotone, so no |fl(q_i - a_i)| exceeds these.
-                let w = (hi[i] - a[i]).abs().max((lo[i] - a[i]).abs());
-                w * (prods[i].0.abs() + prods[i].1.abs())
-            })
-            .sum::<f64>();
-        Plane {
-            corners: [*a, *b, *c],
-            n,
-            bound: 16.0 * f64::EPSILON * perm,
-        }
-    }
-
-    #[inline]
-    fn estimate(&self, q: &[f64; 3]) -> f64 {
-        dot(&sub(q, &self.corners[0]), &self.n)
-    }
-
-    #[inline]
-    fn side(&self, q: &[f64; 3]) -> f64 {
-        let h = self.estimate(q);
-        if h > self.bound || -h > self.bound {
-            h
-        } else {
-            let [a, b, c] = &self.corners;
-            height(a, b, c, q)
-        }
-    }
 }
 
 /// A point waiting in a face's conflict list.

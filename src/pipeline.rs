@@ -1,25 +1,28 @@
-//! The whole pipeline: a mesh in, a valid cage out (METHOD.md stages 1 to 7).
+//! The whole pipeline: a mesh in, a valid cage out (`docs/METHOD.md`, stages 1 to 7).
 //!
 //! In: a [`TriMesh`] and [`CageOptions`]. Out: a [`Cage`] (triangles, and the quads they came
 //! from while the cage is still a voxel surface) with a [`CageReport`] of every stage, or an
 //! [`Error`]. The cage has passed [`check`](crate::check) before it is returned; a cage that
 //! fails is never returned (that would be a bug, reported as [`Error::Bug`]).
 
-use crate::check::winding::WindingIndex;
-use crate::check::{check_prepared, CheckOptions, CheckReport, MeshIndex};
+use crate::check::{check_prepared, CheckOptions, CheckReport};
 use crate::extract::{extract, QuadSurface};
 use crate::frame::{frame, Frame, FrameKind};
+use crate::geom::winding::WindingIndex;
+use crate::mesh::MeshIndex;
 use crate::mesh::{face_components, facts, MeshFacts, TriMesh};
 use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
-use crate::simplify::{simplify, SimplifyStats};
+use crate::simplify::{simplify, SimplifyError, SimplifyStats};
 use crate::smooth::{smooth, SmoothOptions, SmoothStats};
 use crate::voxel::{mark_features, resolution_from_sparse_factor, Grid, VoxelCounts};
 use glam::DVec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// Errors of the pipeline.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum Error {
     /// The mesh has no faces (a point cloud or an empty file).
     #[error("the mesh has no faces")]
@@ -38,8 +41,11 @@ pub enum Error {
         count: usize,
     },
     /// A vertex has a NaN or infinite coordinate.
-    #[error("vertex {0} has a non-finite coordinate")]
-    NonFinite(usize),
+    #[error("vertex {vertex} has a non-finite coordinate")]
+    NonFinite {
+        /// The vertex.
+        vertex: usize,
+    },
     /// The mesh's size or position is outside what the exact predicates can square and cube
     /// without overflow or underflow.
     #[error(
@@ -51,9 +57,14 @@ pub enum Error {
         /// Largest coordinate magnitude.
         magnitude: f64,
     },
-    /// An option is out of range.
-    #[error("invalid option: {0}")]
-    BadOption(String),
+    /// An option is out of range, or two options exclude each other.
+    #[error("invalid option {option}: {reason}")]
+    BadOption {
+        /// The option's name, as a field of [`CageOptions`] (`margin`, `resolution`, `target`, ...).
+        option: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The mesh is so small next to its distance from the origin that its coordinates cannot
     /// hold a cage with a real gap: the margin would be a few units in the last place.
     #[error(
@@ -66,29 +77,103 @@ pub enum Error {
         magnitude: f64,
     },
     /// The grid would be too large.
-    #[error("resolution {0} would need {1} voxels, more than the limit of {2}")]
-    TooFine(usize, usize, usize),
+    #[error("resolution {resolution} would need {voxels} voxels, more than the limit of {limit}")]
+    TooFine {
+        /// The resolution asked for or reached.
+        resolution: usize,
+        /// Voxels its grid would have.
+        voxels: usize,
+        /// The most the pipeline allocates ([`MAX_VOXELS`]).
+        limit: usize,
+    },
     /// No valid simplification reaches the target.
-    #[error("{0}")]
-    Simplify(#[from] crate::simplify::SimplifyError),
+    #[error("{source}")]
+    Simplify {
+        /// What the simplification met.
+        #[from]
+        source: crate::simplify::SimplifyError,
+    },
+    /// The progress callback asked to stop.
+    #[error("cancelled")]
+    Cancelled,
     /// Something that should not happen; please report it with the input.
-    #[error("internal error (this is a bug, please report it with the input mesh): {0}")]
-    Bug(String),
+    #[error("internal error (this is a bug, please report it with the input mesh): {message}")]
+    Bug {
+        /// What went wrong.
+        message: String,
+    },
 }
 
-/// Options of [`cage`].
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+impl Error {
+    /// A bad option, named as in [`CageOptions`].
+    fn option(option: &'static str, reason: impl Into<String>) -> Error {
+        Error::BadOption {
+            option,
+            reason: reason.into(),
+        }
+    }
+
+    /// Whether the error is about the input mesh (as opposed to the options, a cancellation or
+    /// a bug).
+    pub fn is_bad_mesh(&self) -> bool {
+        matches!(
+            self,
+            Error::NoFaces
+                | Error::AllDegenerate
+                | Error::BadIndex { .. }
+                | Error::NonFinite { .. }
+                | Error::OutOfRange { .. }
+                | Error::TooSmallForPosition { .. }
+        )
+    }
+}
+
+/// How fine the voxel grid is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Resolution {
+    /// The paper's 16 voxels across the mesh's longest extent, or, with a target, a grid fine
+    /// enough for it (about 100 times its vertices).
+    #[default]
+    Auto,
+    /// This many voxels across the mesh's longest extent (1 to 4096).
+    Voxels(usize),
+    /// The paper's sparse factor `sF = V_c / V_d`: `n ~ sqrt(V_d sF / 6)` (positive).
+    SparseFactor(f64),
+}
+
+/// A size to simplify the cage to, exactly.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Target {
+    /// This many vertices (at least 4).
+    Vertices(usize),
+    /// This many triangles (even, at least 4); converted to vertices with Euler's formula and
+    /// the cage's genus.
+    Faces(usize),
+}
+
+/// Options of [`cage`] and [`cages`]. Build them from [`CageOptions::default`] with the `with_*`
+/// methods, or deserialize them (every field is optional there; unknown fields are refused).
+///
+/// ```
+/// use cagegen::{CageOptions, Resolution, Target};
+/// let opts = CageOptions::default().with_homeomorphic(true).with_target_vertices(250);
+/// assert_eq!(opts.targets, vec![Target::Vertices(250)]);
+/// let json: CageOptions = serde_json::from_str(r#"{"resolution": {"voxels": 24}}"#).unwrap();
+/// assert_eq!(json.resolution, Resolution::Voxels(24));
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 #[non_exhaustive]
 pub struct CageOptions {
-    /// Voxels across the mesh's longest extent. When neither this nor `sparse_factor` is set,
-    /// 16 (the paper's grid). Default value: `None`.
-    pub resolution: Option<usize>,
-    /// The paper's sparse factor `sF = V_c / V_d`; sets `n ~ sqrt(V_d sF / 6)` when
-    /// `resolution` is not given. Default value: `None`.
-    pub sparse_factor: Option<f64>,
+    /// How fine the voxel grid is. Default value: [`Resolution::Auto`].
+    pub resolution: Resolution,
     /// Grid orientation. Default value: [`FrameKind::Pca`].
     pub frame: FrameKind,
-    /// Smallest gap between cage and mesh, as a fraction of the voxel edge; must be positive.
+    /// Smallest gap between cage and mesh, as a fraction of the voxel edge, in (0, 0.2].
     /// Default value: 0.05.
     pub margin: f64,
     /// Smoothing iterations; 0 keeps the voxel surface. Default value: 20.
@@ -100,15 +185,13 @@ pub struct CageOptions {
     pub homeomorphic: bool,
     /// Highest resolution the homeomorphic search may reach. Default value: 128.
     pub max_resolution: usize,
-    /// Keep the voxel quads (for Catmull-Clark users) next to the triangles. Default value:
-    /// false.
+    /// Keep the voxel quads (for Catmull-Clark users) next to the triangles; not with a target.
+    /// Default value: false.
     pub quads: bool,
-    /// Simplify to exactly this many vertices (edge collapses that keep the cage valid, then
-    /// a tightening toward the mesh). Default value: `None`.
-    pub target_vertices: Option<usize>,
-    /// Simplify to exactly this many triangles (even, since the cage is closed); converted to a
-    /// vertex count with Euler's formula. Default value: `None`.
-    pub target_faces: Option<usize>,
+    /// Sizes to simplify to, each exactly (edge collapses that keep the cage valid, then a
+    /// tightening toward the mesh). Several make one cage each, all from one fine cage, largest
+    /// first. Default value: none (the smoothed voxel cage).
+    pub targets: Vec<Target>,
 }
 
 /// Resolution used when none is asked for: the paper's 16^3 grid.
@@ -119,8 +202,7 @@ pub const MAX_VOXELS: usize = 1 << 28;
 impl Default for CageOptions {
     fn default() -> Self {
         CageOptions {
-            resolution: None,
-            sparse_factor: None,
+            resolution: Resolution::Auto,
             frame: FrameKind::Pca,
             margin: 0.05,
             smooth_iterations: 20,
@@ -128,21 +210,20 @@ impl Default for CageOptions {
             homeomorphic: false,
             max_resolution: 128,
             quads: false,
-            target_vertices: None,
-            target_faces: None,
+            targets: Vec::new(),
         }
     }
 }
 
 impl CageOptions {
-    /// With a resolution.
+    /// With `n` voxels across the longest extent.
     pub fn with_resolution(mut self, n: usize) -> Self {
-        self.resolution = Some(n);
+        self.resolution = Resolution::Voxels(n);
         self
     }
-    /// With a sparse factor.
+    /// With the resolution from the paper's sparse factor.
     pub fn with_sparse_factor(mut self, f: f64) -> Self {
-        self.sparse_factor = Some(f);
+        self.resolution = Resolution::SparseFactor(f);
         self
     }
     /// With homeomorphic mode on or off.
@@ -165,19 +246,29 @@ impl CageOptions {
         self.smooth_iterations = n;
         self
     }
+    /// With a smoothing step.
+    pub fn with_smooth_step(mut self, step: f64) -> Self {
+        self.smooth_step = step;
+        self
+    }
     /// With quads kept.
     pub fn with_quads(mut self, q: bool) -> Self {
         self.quads = q;
         self
     }
-    /// With a target vertex count.
+    /// With one more target: exactly `n` vertices.
     pub fn with_target_vertices(mut self, n: usize) -> Self {
-        self.target_vertices = Some(n);
+        self.targets.push(Target::Vertices(n));
         self
     }
-    /// With a target face count.
+    /// With one more target: exactly `n` triangles.
     pub fn with_target_faces(mut self, n: usize) -> Self {
-        self.target_faces = Some(n);
+        self.targets.push(Target::Faces(n));
+        self
+    }
+    /// With these targets instead of any given before.
+    pub fn with_targets(mut self, targets: impl IntoIterator<Item = Target>) -> Self {
+        self.targets = targets.into_iter().collect();
         self
     }
     /// With a highest resolution for the homeomorphic search.
@@ -186,63 +277,139 @@ impl CageOptions {
         self
     }
 
-    fn validate(&self) -> Result<(), Error> {
+    /// Checks every option's range; the error names the option.
+    pub fn validate(&self) -> Result<(), Error> {
         if !(self.margin > 0.0 && self.margin <= 0.2) {
-            return Err(Error::BadOption(format!(
-                "margin {} must be in (0, 0.2] (a fraction of the voxel edge)",
-                self.margin
-            )));
+            return Err(Error::option(
+                "margin",
+                format!(
+                    "{} must be in (0, 0.2] (a fraction of the voxel edge)",
+                    self.margin
+                ),
+            ));
         }
         if !(self.smooth_step > 0.0 && self.smooth_step <= 1.0) {
-            return Err(Error::BadOption(format!(
-                "smoothing step {} must be in (0, 1]",
-                self.smooth_step
-            )));
-        }
-        if let Some(n) = self.resolution {
-            if !(1..=4096).contains(&n) {
-                return Err(Error::BadOption(format!(
-                    "resolution {n} must be in 1..=4096"
-                )));
-            }
-        }
-        if self.quads && (self.target_vertices.is_some() || self.target_faces.is_some()) {
-            return Err(Error::BadOption(
-                "quads are the voxel faces; a simplified cage is made of triangles".into(),
+            return Err(Error::option(
+                "smooth_step",
+                format!("{} must be in (0, 1]", self.smooth_step),
             ));
         }
-        if self.target_vertices.is_some() && self.target_faces.is_some() {
-            return Err(Error::BadOption(
-                "give a target vertex count or a target face count, not both".into(),
+        match self.resolution {
+            Resolution::Voxels(n) if !(1..=4096).contains(&n) => {
+                return Err(Error::option(
+                    "resolution",
+                    format!("{n} must be in 1..=4096"),
+                ));
+            }
+            Resolution::SparseFactor(f) if !(f > 0.0 && f.is_finite()) => {
+                return Err(Error::option(
+                    "sparse_factor",
+                    format!("{f} must be positive"),
+                ));
+            }
+            _ => {}
+        }
+        if self.max_resolution == 0 {
+            return Err(Error::option("max_resolution", "must be at least 1"));
+        }
+        if self.quads && !self.targets.is_empty() {
+            return Err(Error::option(
+                "quads",
+                "quads are the voxel faces; a simplified cage is made of triangles",
             ));
         }
-        if let Some(n) = self.target_vertices {
-            if n < 4 {
-                return Err(Error::BadOption(format!(
-                    "target of {n} vertices: a closed cage needs at least 4"
-                )));
-            }
-        }
-        if let Some(n) = self.target_faces {
-            if n < 4 || n % 2 == 1 {
-                return Err(Error::BadOption(format!(
-                    "target of {n} faces: a closed triangle cage has an even number, at least 4"
-                )));
-            }
-        }
-        if let Some(f) = self.sparse_factor {
-            if !(f > 0.0 && f.is_finite()) {
-                return Err(Error::BadOption(format!(
-                    "sparse factor {f} must be positive"
-                )));
+        for t in &self.targets {
+            match *t {
+                Target::Vertices(n) if n < 4 => {
+                    return Err(Error::option(
+                        "target_vertices",
+                        format!("a target of {n} vertices: a closed cage needs at least 4"),
+                    ));
+                }
+                Target::Faces(n) if n < 4 || n % 2 == 1 => {
+                    return Err(Error::option(
+                        "target_faces",
+                        format!(
+                            "a target of {n} faces: a closed triangle cage has an even number, at least 4"
+                        ),
+                    ));
+                }
+                _ => {}
             }
         }
         Ok(())
     }
 }
 
+/// A stage of the pipeline, as reported to a progress callback.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Stage {
+    /// Input facts and the mesh's hierarchy.
+    Prepare,
+    /// The PCA frame.
+    Frame,
+    /// Feature voxels and the flood fill.
+    Voxelize,
+    /// Voxel attaching.
+    Repair,
+    /// Surface extraction and the vertex split.
+    Extract,
+    /// Genus comparison.
+    Topology,
+    /// The constrained curvature flow.
+    Smooth,
+    /// Edge collapses, tightening and descent toward a target.
+    Simplify,
+    /// The exact validity check of a finished cage.
+    Check,
+}
+
+impl Stage {
+    /// The stage's name, as in the report's `seconds`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Prepare => "prepare",
+            Stage::Frame => "frame",
+            Stage::Voxelize => "voxelize",
+            Stage::Repair => "repair",
+            Stage::Extract => "extract",
+            Stage::Topology => "topology",
+            Stage::Smooth => "smooth",
+            Stage::Simplify => "simplify",
+            Stage::Check => "check",
+        }
+    }
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Where a run is, as told to a progress callback.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct Progress {
+    /// The stage starting or under way.
+    pub stage: Stage,
+    /// The voxel resolution being worked on.
+    pub resolution: usize,
+    /// Within a stage that knows it (the simplification's vertices so far), a fraction in
+    /// [0, 1]; otherwise `None`.
+    pub fraction: Option<f64>,
+}
+
+/// A progress callback: told where the run is, it returns [`ControlFlow::Break`] to cancel the
+/// run (which then ends with [`Error::Cancelled`] at the next stage or simplification step).
+/// It may be called from the pipeline's worker threads, hence `Sync`.
+pub type ProgressFn<'a> = dyn Fn(&Progress) -> ControlFlow<()> + Sync + 'a;
+
 /// Seconds spent in each stage (summed over the resolutions tried).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[non_exhaustive]
 pub struct Timings {
     /// Input facts and the mesh index (hierarchy, parts).
     pub prepare: f64,
@@ -272,6 +439,7 @@ pub struct Timings {
 
 /// Genus of one cage component against the mesh parts it holds.
 #[derive(Clone, Debug, PartialEq, Serialize)]
+#[non_exhaustive]
 pub struct ComponentTopology {
     /// Genus of the cage component.
     pub cage_genus: Option<i64>,
@@ -285,6 +453,7 @@ pub struct ComponentTopology {
 
 /// The run report.
 #[derive(Clone, Debug, PartialEq, Serialize)]
+#[non_exhaustive]
 pub struct CageReport {
     /// Facts of the input mesh.
     pub input: MeshFacts,
@@ -331,6 +500,7 @@ pub struct CageReport {
 
 /// What the simplification to a target did.
 #[derive(Clone, Debug, PartialEq, Serialize)]
+#[non_exhaustive]
 pub struct SimplifyReport {
     /// The target vertex count.
     pub target_vertices: usize,
@@ -342,6 +512,7 @@ pub struct SimplifyReport {
 
 /// A cage and how it was made.
 #[derive(Clone, Debug)]
+#[non_exhaustive]
 pub struct Cage {
     /// The cage as triangles, outward.
     pub mesh: TriMesh,
@@ -359,14 +530,12 @@ pub fn validate_mesh(mesh: &TriMesh) -> Result<(), Error> {
     }
     let n = mesh.positions.len();
     for (f, t) in mesh.triangles.iter().enumerate() {
-        for &v in t {
-            if v as usize >= n {
-                return Err(Error::BadIndex {
-                    face: f,
-                    vertex: v,
-                    count: n,
-                });
-            }
+        if let Some(&v) = t.iter().find(|&&v| v as usize >= n) {
+            return Err(Error::BadIndex {
+                face: f,
+                vertex: v,
+                count: n,
+            });
         }
     }
     if let Some(i) = mesh
@@ -374,7 +543,7 @@ pub fn validate_mesh(mesh: &TriMesh) -> Result<(), Error> {
         .iter()
         .position(|p| !p.iter().all(|c| c.is_finite()))
     {
-        return Err(Error::NonFinite(i));
+        return Err(Error::NonFinite { vertex: i });
     }
     // Areas, volumes and orientation determinants take squares and cubes of coordinate
     // differences; keep them far from overflow and underflow.
@@ -387,40 +556,73 @@ pub fn validate_mesh(mesh: &TriMesh) -> Result<(), Error> {
     Ok(())
 }
 
-/// Builds a cage for `mesh`.
+/// Builds one cage for `mesh`: the smoothed voxel cage, or with one target in
+/// [`CageOptions::targets`], that cage simplified to it. For several targets, or to follow the
+/// run and cancel it, use [`cages`].
+///
+/// ```
+/// use cagegen::{cage, CageOptions, TriMesh};
+/// // A tetrahedron stands in for a dense mesh here.
+/// let mesh = TriMesh::new(
+///     vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+///     vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+/// );
+/// let c = cage(&mesh, &CageOptions::default().with_resolution(8))?;
+/// assert!(c.report.check.valid);
+/// assert_eq!(c.report.cage_vertices, c.mesh.positions.len());
+/// # Ok::<(), cagegen::Error>(())
+/// ```
 pub fn cage(mesh: &TriMesh, opts: &CageOptions) -> Result<Cage, Error> {
-    cage_with_progress(mesh, opts, &|_| {})
-}
-
-/// [`cage`], calling `progress` with the name of each stage as it starts.
-pub fn cage_with_progress(
-    mesh: &TriMesh,
-    opts: &CageOptions,
-    progress: &(dyn Fn(&str) + Sync),
-) -> Result<Cage, Error> {
-    let mut all = run(mesh, opts, &[], progress)?;
-    all.pop()
-        .ok_or_else(|| Error::Bug("the pipeline returned no cage".into()))
-}
-
-/// Cages with each of `targets` vertices, from one fine cage simplified in turn (the paper's
-/// multi-resolution property, at exact counts); in decreasing order of size. `opts` gives
-/// everything else (its own target, if any, is ignored).
-pub fn cage_sequence(
-    mesh: &TriMesh,
-    opts: &CageOptions,
-    targets: &[usize],
-    progress: &(dyn Fn(&str) + Sync),
-) -> Result<Vec<Cage>, Error> {
-    if targets.is_empty() || targets.iter().any(|&t| t < 4) {
-        return Err(Error::BadOption(
-            "target vertex counts must be given and each at least 4".into(),
+    if opts.targets.len() > 1 {
+        return Err(Error::option(
+            "targets",
+            "cage() makes one cage; use cages() for a sequence of targets",
         ));
     }
-    let mut o = *opts;
-    o.target_vertices = None;
-    o.target_faces = None;
-    run(mesh, &o, targets, progress)
+    let mut all = cages(mesh, opts, &|_| ControlFlow::Continue(()))?;
+    all.pop().ok_or_else(|| Error::Bug {
+        message: "the pipeline returned no cage".into(),
+    })
+}
+
+/// Builds every cage `opts` asks for: one per target in [`CageOptions::targets`], largest
+/// first, all simplified in turn from one fine voxel cage (the paper's multi-resolution
+/// property, at exact counts), or the smoothed voxel cage alone when there is no target.
+/// `progress` is told each stage as it starts and how far the simplification is; returning
+/// [`ControlFlow::Break`] cancels the run with [`Error::Cancelled`].
+///
+/// ```
+/// use cagegen::{cages, CageOptions, Progress, TriMesh};
+/// use std::ops::ControlFlow;
+/// let mesh = TriMesh::new(
+///     vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+///     vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+/// );
+/// let opts = CageOptions::default()
+///     .with_resolution(10)
+///     .with_target_vertices(40)
+///     .with_target_vertices(12);
+/// let out = cages(&mesh, &opts, &|p: &Progress| {
+///     eprintln!("{} at resolution {}", p.stage, p.resolution);
+///     ControlFlow::Continue(())
+/// })?;
+/// let sizes: Vec<usize> = out.iter().map(|c| c.mesh.positions.len()).collect();
+/// assert_eq!(sizes, [40, 12]);
+/// // Cancelling at once:
+/// let stop = cages(&mesh, &opts, &|_: &Progress| ControlFlow::Break(()));
+/// assert_eq!(stop.unwrap_err(), cagegen::Error::Cancelled);
+/// # Ok::<(), cagegen::Error>(())
+/// ```
+pub fn cages(
+    mesh: &TriMesh,
+    opts: &CageOptions,
+    progress: &ProgressFn,
+) -> Result<Vec<Cage>, Error> {
+    let t_all = Instant::now();
+    opts.validate()?;
+    validate_mesh(mesh)?;
+    let mut run = Run::prepare(mesh, opts, progress, t_all)?;
+    run.run()
 }
 
 /// Voxel cages of the fine resolution needed for a simplification to `target` vertices have
@@ -435,79 +637,19 @@ const FINE_FACTOR: f64 = 100.0;
 /// (a 1000-vertex horse from resolution 96 takes half a minute).
 const FINE_MAX_RESOLUTION: usize = 96;
 
-fn run(
-    mesh: &TriMesh,
-    opts: &CageOptions,
-    sequence: &[usize],
-    progress: &(dyn Fn(&str) + Sync),
-) -> Result<Vec<Cage>, Error> {
-    let t_all = Instant::now();
-    opts.validate()?;
-    validate_mesh(mesh)?;
-    let mut tm = Timings::default();
-    let clock = Instant::now();
-    progress("prepare");
-    let (index, input) = MeshIndex::with_facts(mesh);
-    tm.prepare = clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
-    progress("frame");
-    let fr = frame(mesh, opts.frame).ok_or(Error::AllDegenerate)?;
-    tm.frame = clock.elapsed().as_secs_f64();
-
-    let largest_target = largest_target(opts, sequence);
-    let wants_target = largest_target > 0;
-    let first = opts.resolution.unwrap_or_else(|| match opts.sparse_factor {
-        Some(f) => resolution_from_sparse_factor(input.referenced_vertices, f),
-        None if wants_target => {
-            // A voxel cage has about 3 n^2 vertices; start well above the target.
-            let n = (FINE_FACTOR * largest_target as f64 / 3.0).sqrt().ceil() as usize;
-            n.clamp(DEFAULT_RESOLUTION, FINE_MAX_RESOLUTION)
-        }
-        None => DEFAULT_RESOLUTION,
-    });
-    // A fine start chosen for a target may resolve what a coarse one closes: the holes of an
-    // open scan let the fill into the inside, and the cage wraps both sides of the surface, one
-    // handle per hole after the first. When no resolution from the start up matches the mesh's
-    // genus, coarser starts are searched below it.
-    let descend = opts.homeomorphic && wants_target && opts.resolution.is_none();
-    let mut start = first;
-    let mut ceiling = opts.max_resolution.max(start);
-    let mut tried = Vec::new();
-    loop {
-        let search_range = Range {
-            start,
-            ceiling,
-            give_up: descend && start > DEFAULT_RESOLUTION,
-        };
-        let result = search(
-            mesh,
-            &index,
-            &input,
-            &fr,
-            search_range,
-            opts,
-            sequence,
-            &mut tm,
-            &mut tried,
-            t_all,
-            progress,
-        );
-        match result {
-            Ok(Some(cages)) => return Ok(cages),
-            Ok(None) => {
-                ceiling = start - 1;
-                start = (start * 2 / 3).max(DEFAULT_RESOLUTION);
-            }
-            // A fine grid can split the mesh's parts into more cage components than a small
-            // target leaves room for; a coarser start merges them. Only when the resolution
-            // was not asked for.
-            Err(Error::Simplify(_)) if opts.resolution.is_none() && start > 8 => {
-                start = (start * 2 / 3).max(8);
-            }
-            Err(e) => return Err(e),
-        }
-    }
+/// One run of the pipeline: the prepared mesh, the options, and what has been measured so far.
+struct Run<'a> {
+    mesh: &'a TriMesh,
+    index: MeshIndex,
+    input: MeshFacts,
+    frame: Frame,
+    opts: &'a CageOptions,
+    progress: &'a ProgressFn<'a>,
+    t_all: Instant,
+    tm: Timings,
+    tried: Vec<usize>,
+    /// The resolution being worked on, for the progress reports.
+    resolution: usize,
 }
 
 /// Resolutions a search may try: up from `start` to `ceiling` (further only for a target's
@@ -521,72 +663,437 @@ struct Range {
 }
 
 /// The largest vertex count asked for (a face target counted as vertices of a sphere), or 0.
-fn largest_target(opts: &CageOptions, sequence: &[usize]) -> usize {
-    sequence
+fn largest_target(opts: &CageOptions) -> usize {
+    opts.targets
         .iter()
-        .copied()
+        .map(|t| match *t {
+            Target::Vertices(n) => n,
+            Target::Faces(f) => f / 2 + 2,
+        })
         .max()
-        .or(opts.target_vertices)
-        .or(opts.target_faces.map(|f| f / 2 + 2))
         .unwrap_or(0)
 }
 
-/// Raises the resolution from `range.start` until the voxel cage is big enough for the targets
-/// and, in homeomorphic mode, of the right genus; then finishes it. `None` when `range.give_up`
-/// and no cage up to the ceiling had the mesh's genus.
-#[allow(clippy::too_many_arguments)]
-fn search(
-    mesh: &TriMesh,
-    index: &MeshIndex,
-    input: &MeshFacts,
-    fr: &Frame,
-    range: Range,
-    opts: &CageOptions,
-    sequence: &[usize],
-    tm: &mut Timings,
-    tried: &mut Vec<usize>,
-    t_all: Instant,
-    progress: &(dyn Fn(&str) + Sync),
-) -> Result<Option<Vec<Cage>>, Error> {
-    let mut n = range.start;
-    let largest_target = largest_target(opts, sequence);
-    let wants_target = largest_target > 0;
-    loop {
-        tried.push(n);
-        let attempt = voxel_cage(mesh, index, input, fr, n, opts, tm, progress)?;
-        let big_enough = !wants_target || attempt.positions.len() >= largest_target;
-        if range.give_up && opts.homeomorphic && !attempt.matches && n >= range.ceiling {
-            return Ok(None);
-        }
-        let topology_done = !opts.homeomorphic || attempt.matches || n >= range.ceiling;
-        if big_enough && topology_done {
-            let ctx = Finish {
-                mesh,
-                index,
-                input: input.clone(),
-                opts,
-                tried: tried.clone(),
-                t_all,
-                progress,
-            };
-            return ctx.finish(attempt, *tm, sequence).map(Some);
-        }
-        if !big_enough && n >= 1024 {
-            return Err(Error::BadOption(format!(
-                "a target of {largest_target} vertices is more than a voxel cage at resolution {n} has ({})",
-                attempt.positions.len()
-            )));
-        }
-        // The paper raises the resolution step by step; a fifth more each time keeps the number
-        // of tries logarithmic in the resolution reached. The homeomorphic search stops at the
-        // highest resolution asked; a target that needs more vertices may go past it.
-        let step = (n / 5).max(1);
-        n = if big_enough {
-            (n + step).min(range.ceiling)
-        } else {
-            n + step
+impl<'a> Run<'a> {
+    /// Input facts, the mesh's hierarchy and the frame.
+    fn prepare(
+        mesh: &'a TriMesh,
+        opts: &'a CageOptions,
+        progress: &'a ProgressFn<'a>,
+        t_all: Instant,
+    ) -> Result<Run<'a>, Error> {
+        let mut tm = Timings::default();
+        let report = |stage| {
+            progress(&Progress {
+                stage,
+                resolution: 0,
+                fraction: None,
+            })
+            .is_continue()
+            .then_some(())
+            .ok_or(Error::Cancelled)
         };
+        let clock = Instant::now();
+        report(Stage::Prepare)?;
+        let (index, input) = MeshIndex::with_facts(mesh);
+        tm.prepare = clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
+        report(Stage::Frame)?;
+        let frame = frame(mesh, opts.frame).ok_or(Error::AllDegenerate)?;
+        tm.frame = clock.elapsed().as_secs_f64();
+        Ok(Run {
+            mesh,
+            index,
+            input,
+            frame,
+            opts,
+            progress,
+            t_all,
+            tm,
+            tried: Vec::new(),
+            resolution: 0,
+        })
     }
+
+    /// Tells the callback that `stage` starts; `Err(Cancelled)` when it asks to stop.
+    fn stage(&self, stage: Stage) -> Result<(), Error> {
+        self.tell(stage, None)
+    }
+
+    fn tell(&self, stage: Stage, fraction: Option<f64>) -> Result<(), Error> {
+        let p = Progress {
+            stage,
+            resolution: self.resolution,
+            fraction,
+        };
+        match (self.progress)(&p) {
+            ControlFlow::Continue(()) => Ok(()),
+            ControlFlow::Break(()) => Err(Error::Cancelled),
+        }
+    }
+
+    /// The resolution search and the finished cages.
+    fn run(&mut self) -> Result<Vec<Cage>, Error> {
+        let opts = self.opts;
+        let wants_target = largest_target(opts) > 0;
+        let first = self.first_resolution();
+        // A fine start chosen for a target may resolve what a coarse one closes: the holes of
+        // an open scan let the fill into the inside, and the cage wraps both sides of the
+        // surface, one handle per hole after the first. When no resolution from the start up
+        // matches the mesh's genus, coarser starts are searched below it.
+        // (A sparse factor is no resolution asked for: its grid, like the automatic one, may move.)
+        let asked = matches!(opts.resolution, Resolution::Voxels(_));
+        let descend = opts.homeomorphic && wants_target && !asked;
+        let mut start = first;
+        let mut ceiling = opts.max_resolution.max(start);
+        loop {
+            let range = Range {
+                start,
+                ceiling,
+                give_up: descend && start > DEFAULT_RESOLUTION,
+            };
+            match self.search(range) {
+                Ok(Some(cages)) => return Ok(cages),
+                Ok(None) => {
+                    ceiling = start - 1;
+                    start = (start * 2 / 3).max(DEFAULT_RESOLUTION);
+                }
+                // A fine grid can split the mesh's parts into more cage components than a small
+                // target leaves room for; a coarser start merges them. Only when the resolution
+                // was not asked for.
+                Err(Error::Simplify {
+                    source: SimplifyError::Stuck { .. },
+                }) if !asked && start > 8 => {
+                    start = (start * 2 / 3).max(8);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// The resolution asked for, or the one the targets need.
+    fn first_resolution(&self) -> usize {
+        match self.opts.resolution {
+            Resolution::Voxels(n) => n,
+            Resolution::SparseFactor(f) => {
+                resolution_from_sparse_factor(self.input.referenced_vertices, f)
+            }
+            Resolution::Auto => match largest_target(self.opts) {
+                0 => DEFAULT_RESOLUTION,
+                t => {
+                    // A voxel cage has about 3 n^2 vertices; start well above the target.
+                    let n = (FINE_FACTOR * t as f64 / 3.0).sqrt().ceil() as usize;
+                    n.clamp(DEFAULT_RESOLUTION, FINE_MAX_RESOLUTION)
+                }
+            },
+        }
+    }
+
+    /// Raises the resolution from `range.start` until the voxel cage is big enough for the
+    /// targets and, in homeomorphic mode, of the right genus; then finishes it. `None` when
+    /// `range.give_up` and no cage up to the ceiling had the mesh's genus.
+    fn search(&mut self, range: Range) -> Result<Option<Vec<Cage>>, Error> {
+        let opts = self.opts;
+        let mut n = range.start;
+        let largest_target = largest_target(opts);
+        loop {
+            self.tried.push(n);
+            self.resolution = n;
+            let attempt = self.voxel_cage(n)?;
+            let big_enough = largest_target == 0 || attempt.positions.len() >= largest_target;
+            if range.give_up && opts.homeomorphic && !attempt.matches && n >= range.ceiling {
+                return Ok(None);
+            }
+            let topology_done = !opts.homeomorphic || attempt.matches || n >= range.ceiling;
+            if big_enough && topology_done {
+                return self.finish(attempt).map(Some);
+            }
+            if !big_enough && n >= 1024 {
+                return Err(Error::option(
+                    "targets",
+                    format!(
+                        "a target of {largest_target} vertices is more than a voxel cage at resolution {n} has ({})",
+                        attempt.positions.len()
+                    ),
+                ));
+            }
+            // The paper raises the resolution step by step; a fifth more each time keeps the
+            // number of tries logarithmic in the resolution reached. The homeomorphic search
+            // stops at the highest resolution asked; a target that needs more vertices may go
+            // past it.
+            let step = (n / 5).max(1);
+            n = if big_enough {
+                (n + step).min(range.ceiling)
+            } else {
+                n + step
+            };
+        }
+    }
+
+    /// The voxel cage at resolution `n`, repaired, with its genus compared to the mesh's.
+    fn voxel_cage(&mut self, n: usize) -> Result<Attempt, Error> {
+        let opts = self.opts;
+        let clock = Instant::now();
+        self.stage(Stage::Voxelize)?;
+        let (grid, margin) = self.grid(n)?;
+        let mut field = mark_features(self.mesh, &grid);
+        self.tm.voxelize += clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
+        field.flood_fill();
+        self.tm.fill += clock.elapsed().as_secs_f64();
+
+        let clock = Instant::now();
+        self.stage(Stage::Repair)?;
+        let attached = attach_nonmanifold_edges(&mut field);
+        self.tm.repair_edges += clock.elapsed().as_secs_f64();
+
+        let clock = Instant::now();
+        self.stage(Stage::Extract)?;
+        let mut surface = extract(&field);
+        self.tm.extract += clock.elapsed().as_secs_f64();
+
+        let clock = Instant::now();
+        let split = split_nonmanifold_vertices(&mut surface, 0.5 * margin);
+        self.tm.repair_vertices += clock.elapsed().as_secs_f64();
+        debug_assert_eq!(margin, opts.margin * grid.voxel);
+
+        let clock = Instant::now();
+        self.stage(Stage::Topology)?;
+        let positions: Vec<DVec3> = surface
+            .positions
+            .iter()
+            .map(|&q| self.frame.to_world(q))
+            .collect();
+        let triangles = surface.triangles();
+        let cage_mesh = TriMesh::new(
+            positions.iter().map(|p| p.to_array()).collect(),
+            triangles.clone(),
+        );
+        let topology = compare_topology(&cage_mesh, &self.index, &self.input);
+        let matches = topology.iter().all(|c| c.matches);
+        self.tm.topology += clock.elapsed().as_secs_f64();
+        Ok(Attempt {
+            grid,
+            voxels: field.counts(),
+            surface,
+            positions,
+            triangles,
+            attached,
+            split,
+            topology,
+            matches,
+        })
+    }
+
+    /// The grid at resolution `n` and the absolute margin, when both fit in memory and in the
+    /// coordinates' precision.
+    fn grid(&self, n: usize) -> Result<(Grid, f64), Error> {
+        // Voxels are dilated by twice the margin: the vertex split may take one half of the
+        // difference and the final gap keeps the margin with room to spare.
+        let grid = Grid::new(&self.frame, n, 2.0 * self.opts.margin);
+        if grid.len() > MAX_VOXELS {
+            return Err(Error::TooFine {
+                resolution: n,
+                voxels: grid.len(),
+                limit: MAX_VOXELS,
+            });
+        }
+        // Every decision about the gap rounds at a few ulps of the coordinates; the margin must
+        // be dozens of them (1e-14 of the magnitude is about 45), or the cage cannot be told
+        // apart from the mesh.
+        let b = &self.index.bounds;
+        let magnitude = b.min.abs().max(b.max.abs()).max_element();
+        let margin = self.opts.margin * grid.voxel;
+        if margin < 1e-14 * magnitude {
+            return Err(Error::TooSmallForPosition { margin, magnitude });
+        }
+        Ok((grid, margin))
+    }
+
+    /// Smooths the voxel cage, simplifies it to each target, and checks every cage.
+    fn finish(&mut self, mut at: Attempt) -> Result<Vec<Cage>, Error> {
+        let opts = self.opts;
+        let clock = Instant::now();
+        self.stage(Stage::Smooth)?;
+        let sopts = SmoothOptions::for_voxel(at.grid.voxel, opts.margin)
+            .with_iterations(opts.smooth_iterations)
+            .with_step(opts.smooth_step);
+        let margin = sopts.margin;
+        let smoothing = smooth(&mut at.positions, &at.triangles, &self.index, &sopts);
+        self.tm.smooth = clock.elapsed().as_secs_f64();
+
+        let targets = self.vertex_targets(&at)?;
+        let start_vertices = at.positions.len();
+        let (snapshots, stats) = if targets.is_empty() {
+            let whole = (
+                0,
+                std::mem::take(&mut at.positions),
+                std::mem::take(&mut at.triangles),
+            );
+            (vec![whole], None)
+        } else {
+            let (s, st) = self.simplify(&at, margin, &targets)?;
+            (s, Some(st))
+        };
+        let simplification = |target| {
+            stats.map(|stats| SimplifyReport {
+                target_vertices: target,
+                start_vertices,
+                stats,
+            })
+        };
+        snapshots
+            .into_iter()
+            .map(|(target, positions, triangles)| {
+                let mesh =
+                    TriMesh::new(positions.iter().map(|p| p.to_array()).collect(), triangles);
+                self.checked(&at, mesh, target, margin, smoothing, simplification(target))
+            })
+            .collect()
+    }
+
+    /// The targets as vertex counts, largest first, without repeats.
+    fn vertex_targets(&self, at: &Attempt) -> Result<Vec<usize>, Error> {
+        let mut out = Vec::new();
+        for t in &self.opts.targets {
+            out.push(match *t {
+                Target::Vertices(n) => n,
+                Target::Faces(f) => faces_to_vertices(f, &at.positions, &at.triangles)?,
+            });
+        }
+        out.sort_unstable_by(|a, b| b.cmp(a));
+        out.dedup();
+        Ok(out)
+    }
+
+    /// The smoothed cage simplified to each target in turn: a copy at each.
+    #[allow(clippy::type_complexity)]
+    fn simplify(
+        &mut self,
+        at: &Attempt,
+        margin: f64,
+        targets: &[usize],
+    ) -> Result<(Vec<(usize, Vec<DVec3>, Vec<[u32; 3]>)>, SimplifyStats), Error> {
+        let clock = Instant::now();
+        self.stage(Stage::Simplify)?;
+        let (start, last) = (at.positions.len(), *targets.last().unwrap_or(&0));
+        let keep_going = |alive: usize| {
+            let done =
+                start.saturating_sub(alive) as f64 / start.saturating_sub(last).max(1) as f64;
+            self.tell(Stage::Simplify, Some(done.clamp(0.0, 1.0)))
+                .is_ok()
+        };
+        let mut snapshots = Vec::new();
+        let stats = simplify(
+            &at.positions,
+            &at.triangles,
+            &self.index,
+            margin,
+            targets,
+            &keep_going,
+            |t, p, f| snapshots.push((t, p, f)),
+        )
+        .map_err(|e| match e {
+            SimplifyError::Cancelled => Error::Cancelled,
+            source => Error::Simplify { source },
+        })?;
+        self.tm.simplify = clock.elapsed().as_secs_f64();
+        Ok((snapshots, stats))
+    }
+
+    /// The cage with its report, once the exact checker has found it valid.
+    fn checked(
+        &mut self,
+        at: &Attempt,
+        cage_mesh: TriMesh,
+        target: usize,
+        margin: f64,
+        smoothing: SmoothStats,
+        simplification: Option<SimplifyReport>,
+    ) -> Result<Cage, Error> {
+        let clock = Instant::now();
+        self.stage(Stage::Check)?;
+        let check_opts = CheckOptions::default().with_margin(margin).with_hull(false);
+        let report = check_prepared(
+            self.mesh,
+            &self.index,
+            Some(&self.input),
+            &cage_mesh,
+            &check_opts,
+        );
+        self.tm.check += clock.elapsed().as_secs_f64();
+        if !report.valid {
+            let why: Vec<String> = report.failures.iter().map(|f| f.to_string()).collect();
+            return Err(Error::Bug {
+                message: format!(
+                    "the cage at resolution {} failed the validity check: {}",
+                    at.grid.dims[0],
+                    why.join("; ")
+                ),
+            });
+        }
+        self.tm.total = self.t_all.elapsed().as_secs_f64();
+        let opts = self.opts;
+        let cage_vertices = cage_mesh.positions.len();
+        let keep_quads = opts.quads && target == 0;
+        let topology = if target > 0 {
+            compare_topology(&cage_mesh, &self.index, &self.input)
+        } else {
+            at.topology.clone()
+        };
+        let report = CageReport {
+            sparse_factor: cage_vertices as f64 / self.input.referenced_vertices.max(1) as f64,
+            input: self.input.clone(),
+            options: opts.clone(),
+            resolutions_tried: self.tried.clone(),
+            resolution: *self.tried.last().unwrap_or(&0),
+            grid: at.grid.dims,
+            voxel_size: at.grid.voxel,
+            margin,
+            voxels: at.voxels,
+            attached_voxels: at.attached,
+            split_vertices: at.split,
+            cage_vertices,
+            cage_faces: cage_mesh.triangles.len(),
+            cage_quads: keep_quads.then_some(at.surface.quads.len()),
+            topology_matches: topology.iter().all(|c| c.matches),
+            topology,
+            smoothing,
+            check: report,
+            seconds: self.tm,
+            simplification,
+        };
+        Ok(Cage {
+            report,
+            quads: keep_quads.then(|| at.surface.quads.clone()),
+            mesh: cage_mesh,
+        })
+    }
+}
+
+/// The vertex count of a closed triangle cage with `f` faces and the components and genus of
+/// the cage given: `F = 2V - 4c + 4g`, per component summed.
+fn faces_to_vertices(
+    f: usize,
+    positions: &[DVec3],
+    triangles: &[[u32; 3]],
+) -> Result<usize, Error> {
+    let cf = facts(&TriMesh::new(
+        positions.iter().map(|p| p.to_array()).collect(),
+        triangles.to_vec(),
+    ));
+    let g: i64 = cf.per_component.iter().filter_map(|p| p.genus).sum();
+    let v = (f as i64 + 4 * cf.components as i64 - 4 * g) / 2;
+    if v < 4 {
+        return Err(Error::option(
+            "target_faces",
+            format!(
+                "a target of {f} faces is too few for a cage with {} components of total genus {g}",
+                cf.components
+            ),
+        ));
+    }
+    Ok(v as usize)
 }
 
 /// A voxel cage before smoothing.
@@ -602,84 +1109,8 @@ struct Attempt {
     matches: bool,
 }
 
-#[allow(clippy::too_many_arguments)]
-fn voxel_cage(
-    mesh: &TriMesh,
-    index: &MeshIndex,
-    input: &MeshFacts,
-    fr: &Frame,
-    n: usize,
-    opts: &CageOptions,
-    tm: &mut Timings,
-    progress: &(dyn Fn(&str) + Sync),
-) -> Result<Attempt, Error> {
-    let clock = Instant::now();
-    progress("voxelize");
-    // Voxels are dilated by twice the margin: the vertex split may take one half of the
-    // difference and the final gap keeps the margin with room to spare.
-    let grid = Grid::new(fr, n, 2.0 * opts.margin);
-    if grid.len() > MAX_VOXELS {
-        return Err(Error::TooFine(n, grid.len(), MAX_VOXELS));
-    }
-    // Every decision about the gap rounds at a few ulps of the coordinates; the margin must be
-    // dozens of them (1e-14 of the magnitude is about 45), or the cage cannot be told apart
-    // from the mesh.
-    let magnitude = index
-        .bounds
-        .min
-        .abs()
-        .max(index.bounds.max.abs())
-        .max_element();
-    let margin = opts.margin * grid.voxel;
-    if margin < 1e-14 * magnitude {
-        return Err(Error::TooSmallForPosition { margin, magnitude });
-    }
-    let mut field = mark_features(mesh, &grid);
-    tm.voxelize += clock.elapsed().as_secs_f64();
-    let clock = Instant::now();
-    field.flood_fill();
-    tm.fill += clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
-    progress("repair");
-    let attached = attach_nonmanifold_edges(&mut field);
-    tm.repair_edges += clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
-    progress("extract");
-    let mut surface = extract(&field);
-    tm.extract += clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
-    let split = split_nonmanifold_vertices(&mut surface, 0.5 * opts.margin * grid.voxel);
-    tm.repair_vertices += clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
-    progress("topology");
-    let positions: Vec<DVec3> = surface.positions.iter().map(|&q| fr.to_world(q)).collect();
-    let triangles = surface.triangles();
-    let cage_mesh = TriMesh::new(
-        positions.iter().map(|p| p.to_array()).collect(),
-        triangles.clone(),
-    );
-    let topology = compare_topology(&cage_mesh, index, input);
-    let matches = topology.iter().all(|c| c.matches);
-    tm.topology += clock.elapsed().as_secs_f64();
-    Ok(Attempt {
-        grid,
-        voxels: field.counts(),
-        surface,
-        positions,
-        triangles,
-        attached,
-        split,
-        topology,
-        matches,
-    })
-}
-
 /// Per cage component: its genus, and the summed genus of the mesh parts inside it.
-pub fn compare_topology(
+pub(crate) fn compare_topology(
     cage: &TriMesh,
     index: &MeshIndex,
     input: &MeshFacts,
@@ -727,150 +1158,4 @@ pub fn compare_topology(
             }
         })
         .collect()
-}
-
-/// What finishing a cage needs besides the voxel cage.
-struct Finish<'a> {
-    mesh: &'a TriMesh,
-    index: &'a MeshIndex,
-    input: MeshFacts,
-    opts: &'a CageOptions,
-    tried: Vec<usize>,
-    t_all: Instant,
-    progress: &'a (dyn Fn(&str) + Sync),
-}
-
-impl Finish<'_> {
-    fn finish(
-        self,
-        mut at: Attempt,
-        mut tm: Timings,
-        sequence: &[usize],
-    ) -> Result<Vec<Cage>, Error> {
-        let opts = self.opts;
-        let margin = opts.margin * at.grid.voxel;
-        let clock = Instant::now();
-        (self.progress)("smooth");
-        let sopts = SmoothOptions {
-            iterations: opts.smooth_iterations,
-            step: opts.smooth_step,
-            margin,
-            tolerance: 1e-4 * at.grid.voxel,
-            clearance_cap: at.grid.voxel,
-        };
-        let smoothing = smooth(&mut at.positions, &at.triangles, self.index, &sopts);
-        tm.smooth = clock.elapsed().as_secs_f64();
-
-        // The targets, largest first; none means the smoothed voxel cage itself.
-        let mut targets: Vec<usize> = sequence.to_vec();
-        if let Some(t) = opts.target_vertices {
-            targets.push(t);
-        }
-        if let Some(f) = opts.target_faces {
-            // Closed triangle meshes: F = 2V - 4c + 4g, per component summed.
-            let cf = facts(&TriMesh::new(
-                at.positions.iter().map(|p| p.to_array()).collect(),
-                at.triangles.clone(),
-            ));
-            let g: i64 = cf.per_component.iter().filter_map(|p| p.genus).sum();
-            let v = (f as i64 + 4 * cf.components as i64 - 4 * g) / 2;
-            if v < 4 {
-                return Err(Error::BadOption(format!(
-                    "target of {f} faces is too few for a cage with {} components of total genus {g}",
-                    cf.components
-                )));
-            }
-            targets.push(v as usize);
-        }
-        targets.sort_unstable_by(|a, b| b.cmp(a));
-        targets.dedup();
-
-        let mut snapshots: Vec<(usize, Vec<DVec3>, Vec<[u32; 3]>)> = Vec::new();
-        let mut simp_stats = None;
-        let start_vertices = at.positions.len();
-        if !targets.is_empty() {
-            let clock = Instant::now();
-            (self.progress)("simplify");
-            let st = simplify(
-                &at.positions,
-                &at.triangles,
-                self.index,
-                margin,
-                &targets,
-                |t, p, f| snapshots.push((t, p, f)),
-            )?;
-            simp_stats = Some(st);
-            tm.simplify = clock.elapsed().as_secs_f64();
-        } else {
-            snapshots.push((
-                0,
-                std::mem::take(&mut at.positions),
-                std::mem::take(&mut at.triangles),
-            ));
-        }
-
-        let mut out = Vec::new();
-        for (target, positions, triangles) in snapshots {
-            let clock = Instant::now();
-            (self.progress)("check");
-            let cage_mesh =
-                TriMesh::new(positions.iter().map(|p| p.to_array()).collect(), triangles);
-            let report = check_prepared(
-                self.mesh,
-                self.index,
-                Some(&self.input),
-                &cage_mesh,
-                &CheckOptions::default().with_margin(margin).with_hull(false),
-            );
-            tm.check += clock.elapsed().as_secs_f64();
-            if !report.valid {
-                return Err(Error::Bug(format!(
-                    "the cage at resolution {} failed the validity check: {}",
-                    at.grid.dims[0],
-                    report.reasons.join("; ")
-                )));
-            }
-            tm.total = self.t_all.elapsed().as_secs_f64();
-            let resolution = *self.tried.last().unwrap_or(&0);
-            let cage_vertices = cage_mesh.positions.len();
-            let keep_quads = opts.quads && target == 0;
-            let topology = if target > 0 {
-                compare_topology(&cage_mesh, self.index, &self.input)
-            } else {
-                at.topology.clone()
-            };
-            out.push(Cage {
-                report: CageReport {
-                    sparse_factor: cage_vertices as f64
-                        / self.input.referenced_vertices.max(1) as f64,
-                    input: self.input.clone(),
-                    options: *opts,
-                    resolutions_tried: self.tried.clone(),
-                    resolution,
-                    grid: at.grid.dims,
-                    voxel_size: at.grid.voxel,
-                    margin,
-                    voxels: at.voxels,
-                    attached_voxels: at.attached,
-                    split_vertices: at.split,
-                    cage_vertices,
-                    cage_faces: cage_mesh.triangles.len(),
-                    cage_quads: keep_quads.then_some(at.surface.quads.len()),
-                    topology_matches: topology.iter().all(|c| c.matches),
-                    topology,
-                    smoothing,
-                    check: report,
-                    seconds: tm,
-                    simplification: simp_stats.map(|stats| SimplifyReport {
-                        target_vertices: target,
-                        start_vertices,
-                        stats,
-                    }),
-                },
-                quads: keep_quads.then(|| at.surface.quads.clone()),
-                mesh: cage_mesh,
-            });
-        }
-        Ok(out)
-    }
 }

@@ -1,4 +1,4 @@
-//! Enclosure-preserving simplification to an exact vertex count (METHOD.md section 8).
+//! Enclosure-preserving simplification to an exact vertex count (`docs/METHOD.md`, section 8).
 //!
 //! In: a valid cage (closed, outward, embedded, the margin away from the mesh, holding every part
 //! of it), the mesh's [`MeshIndex`] and a list of target vertex counts. Out: the cage simplified by
@@ -30,9 +30,10 @@
 //! exact tests; single-vertex moves stop as soon as every face around a vertex touches, where a
 //! joint step still turns faces about their contacts.
 
-use crate::check::bvh::{Aabb, Bvh};
-use crate::check::predicates::{closest_point_triangle, not_flipped_nor_sliver, tri_aabb, Tri};
-use crate::check::{faces_meet_with, MeshIndex};
+use crate::geom::bvh::{Aabb, Bvh};
+use crate::geom::predicates::faces_meet_with;
+use crate::geom::predicates::{closest_point_triangle, not_flipped_nor_sliver, tri_aabb, Tri};
+use crate::mesh::MeshIndex;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 use std::cmp::Reverse;
@@ -40,6 +41,7 @@ use std::collections::BinaryHeap;
 
 /// What the simplification did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[non_exhaustive]
 pub struct SimplifyStats {
     /// Collapses done.
     pub collapses: usize,
@@ -53,7 +55,11 @@ pub struct SimplifyStats {
 
 /// Errors of the simplification.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum SimplifyError {
+    /// `keep_going` answered false.
+    #[error("cancelled")]
+    Cancelled,
     /// No further collapse keeps the cage valid before the target.
     #[error("stopped at {reached} vertices: no further edge collapse keeps the cage valid (target {target})")]
     Stuck {
@@ -194,12 +200,15 @@ struct State<'a> {
 /// Simplifies the cage (`positions`, `triangles`) to each of `targets` (vertex counts, in
 /// decreasing order), calling `at_target(target, positions, triangles)` with a compact copy of
 /// the valid cage each time one is reached. `margin` is the smallest gap to keep (absolute).
+/// `keep_going(vertices)` is asked every few dozen collapses and between the steps at a target;
+/// when it answers false the simplification ends with [`SimplifyError::Cancelled`].
 pub fn simplify(
     positions: &[DVec3],
     triangles: &[[u32; 3]],
     index: &MeshIndex,
     margin: f64,
     targets: &[usize],
+    keep_going: &(dyn Fn(usize) -> bool + Sync),
     mut at_target: impl FnMut(usize, Vec<DVec3>, Vec<[u32; 3]>),
 ) -> Result<SimplifyStats, SimplifyError> {
     let mut st = State::new(positions, triangles, index, margin);
@@ -269,6 +278,9 @@ pub fn simplify(
                 Some(keep) => {
                     stats.collapses += 1;
                     progressed = true;
+                    if stats.collapses % 64 == 0 && !keep_going(st.alive) {
+                        return Err(SimplifyError::Cancelled);
+                    }
                     // Costs changed on the edges of the merged vertex, and the refusals of the
                     // edges one ring out may no longer hold.
                     let ring = st.neighbours(keep);
@@ -284,6 +296,9 @@ pub fn simplify(
                 }
                 None => stats.refused += 1,
             }
+        }
+        if !keep_going(st.alive) {
+            return Err(SimplifyError::Cancelled);
         }
         stats.moves += st.tighten(TIGHTEN_PASSES);
         // Relaxing evens out the triangles, which frees moves the tightening could not make.
@@ -1269,7 +1284,7 @@ mod tests {
             &cage,
             &crate::CheckOptions::default().with_margin(margin),
         );
-        assert!(r.valid, "{:?}", r.reasons);
+        assert!(r.valid, "{:?}", r.failures);
         assert!(r.enclosure.min_gap >= margin);
     }
 }

@@ -14,9 +14,10 @@
 //! halvings dropped; rounds repeat over the faces that changed until every face is accepted.
 //! This replaces the paper's tri-value gradient bending (eq. 6), which only watches the vertices.
 
-use crate::check::bvh::{Aabb, Bvh};
-use crate::check::predicates::{not_flipped_nor_sliver, tri_aabb, Tri};
-use crate::check::{faces_meet_with, MeshIndex};
+use crate::geom::bvh::{Aabb, Bvh};
+use crate::geom::predicates::faces_meet_with;
+use crate::geom::predicates::{not_flipped_nor_sliver, tri_aabb, Tri};
+use crate::mesh::MeshIndex;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -29,29 +30,46 @@ pub struct SmoothOptions {
     /// Step as a fraction of the normalised Laplacian (the paper's `mu dt`), in (0, 1].
     /// Default value: 0.5.
     pub step: f64,
-    /// Smallest gap to the mesh, absolute. Default value: 0 (must be set by the caller).
+    /// Smallest gap to the mesh, absolute; positive. Set by [`SmoothOptions::for_voxel`] to
+    /// the margin fraction times the voxel edge.
     pub margin: f64,
-    /// Stop when no vertex moves farther than this, absolute. Default value: 0.
+    /// Stop when no vertex moves farther than this, absolute. Set by
+    /// [`SmoothOptions::for_voxel`] to 1e-4 voxel edges.
     pub tolerance: f64,
     /// How far beyond twice the margin the distance queries look, absolute; larger values
-    /// make fewer but slower queries. Default value: 0 (set it to about a voxel edge).
+    /// make fewer but slower queries. Set by [`SmoothOptions::for_voxel`] to one voxel edge.
     pub clearance_cap: f64,
 }
 
-impl Default for SmoothOptions {
-    fn default() -> Self {
+impl SmoothOptions {
+    /// The options for a cage on a grid of voxel edge `voxel`, keeping `margin` voxel edges from
+    /// the mesh (the pipeline's `CageOptions::margin`); 20 iterations of step 0.5.
+    pub fn for_voxel(voxel: f64, margin: f64) -> SmoothOptions {
         SmoothOptions {
             iterations: 20,
             step: 0.5,
-            margin: 0.0,
-            tolerance: 0.0,
-            clearance_cap: 0.0,
+            margin: margin * voxel,
+            tolerance: 1e-4 * voxel,
+            clearance_cap: voxel,
         }
+    }
+
+    /// With `n` iterations (0 keeps the voxel surface).
+    pub fn with_iterations(mut self, n: usize) -> Self {
+        self.iterations = n;
+        self
+    }
+
+    /// With a step in (0, 1].
+    pub fn with_step(mut self, step: f64) -> Self {
+        self.step = step;
+        self
     }
 }
 
 /// What the smoothing did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[non_exhaustive]
 pub struct SmoothStats {
     /// Iterations run.
     pub iterations: usize,

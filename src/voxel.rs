@@ -10,8 +10,8 @@
 //! distance of it, always marks it. Hence every point of an outer voxel's closed box is at least
 //! the safety distance from the mesh, which is what the later stages build on.
 
-use crate::check::predicates::tri_box_overlap;
 use crate::frame::Frame;
+use crate::geom::predicates::tri_box_overlap;
 use crate::mesh::TriMesh;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -131,6 +131,7 @@ pub struct Field {
 
 /// Voxel counts by kind.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[non_exhaustive]
 pub struct VoxelCounts {
     /// Outer voxels.
     pub outer: usize,

@@ -9,7 +9,7 @@ fn sphere_in_a_larger_sphere_is_valid() {
     let mesh = sphere([0.0; 3], 1.0, 24);
     let cage = sphere([0.0; 3], 1.3, 8);
     let r = check(&mesh, &cage, &CheckOptions::default());
-    assert!(r.valid, "{:?}", r.reasons);
+    assert!(r.valid, "{:?}", r.failures);
     assert_eq!(r.enclosure.vertices_not_inside, 0);
     assert_eq!(r.enclosure.faces_touching, 0);
     assert!(r.cage.closed && r.cage.oriented && r.cage.outward);
@@ -45,7 +45,10 @@ fn one_flipped_face_is_not_oriented() {
     cage.triangles[3].swap(0, 1);
     let r = check(&mesh, &cage, &CheckOptions::default());
     assert!(!r.valid && !r.cage.oriented);
-    assert!(r.reasons.iter().any(|s| s.contains("oriented")));
+    assert!(r
+        .failures
+        .iter()
+        .any(|f| matches!(f, cagegen::Failure::NotOriented { .. })));
 }
 
 #[test]
@@ -77,7 +80,7 @@ fn two_boxes_touching_at_one_corner_are_invalid() {
         &cuboid([1.0 + 1e-12; 3], [3.0; 3]),
     );
     let r = check(&mesh, &cage, &CheckOptions::default());
-    assert!(r.valid, "{:?}", r.reasons);
+    assert!(r.valid, "{:?}", r.failures);
     assert_eq!(r.cage.components, 2);
 }
 
@@ -86,7 +89,7 @@ fn torus_in_a_torus_is_valid_with_genus_one() {
     let mesh = torus(2.0, 0.5, 48, 24);
     let cage = torus(2.0, 0.8, 16, 8);
     let r = check(&mesh, &cage, &CheckOptions::default());
-    assert!(r.valid, "{:?}", r.reasons);
+    assert!(r.valid, "{:?}", r.failures);
     assert_eq!(r.cage.genus, vec![Some(1)]);
     assert_eq!(r.mesh.genus, Some(1));
 }
@@ -124,68 +127,4 @@ fn an_inward_cage_is_caught() {
     }
     let r = check(&mesh, &cage, &CheckOptions::default());
     assert!(!r.valid && !r.cage.outward && r.cage.oriented);
-}
-
-fn random_vec(rng: &mut Rng) -> glam::DVec3 {
-    glam::DVec3::new(rng.unit(), rng.unit(), rng.unit()) * 2.0 - 1.0
-}
-
-/// The smoothing's clearance query against the distance to every mesh face, one by one: it
-/// refuses exactly the triangles that come closer than `need`, and otherwise returns a bound
-/// between `need` and the true distance that is not uselessly low.
-fn clearance_agrees_with_brute_force(mesh: &cagegen::TriMesh, queries: usize) {
-    use cagegen::check::predicates::tri_tri_distance;
-    let index = cagegen::check::MeshIndex::new(mesh);
-    let b = mesh.bounds();
-    let diag = (b.max - b.min).length();
-    let mut rng = Rng(7);
-    let (mut refused, mut ratios) = (0, Vec::new());
-    let mut witness = None;
-    for _ in 0..queries {
-        let v = mesh.pos((rng.unit() * mesh.positions.len() as f64) as u32);
-        let c = v + random_vec(&mut rng) * (0.05 * diag * rng.unit());
-        let size = diag * (0.002 + 0.05 * rng.unit());
-        let t = [
-            c + random_vec(&mut rng) * size,
-            c + random_vec(&mut rng) * size,
-            c + random_vec(&mut rng) * size,
-        ];
-        let need = diag * (1e-4 + 1e-2 * rng.unit());
-        let cap = 0.02 * diag;
-        let brute = (0..mesh.triangles.len())
-            .map(|f| tri_tri_distance(&t, &mesh.tri(f)))
-            .fold(f64::INFINITY, f64::min);
-        // A witness left by the previous query changes where the search starts, never the
-        // answer.
-        let with_witness = index.clearance_with_witness(&t, need, cap, &mut witness);
-        assert_eq!(with_witness.is_none(), brute < need, "witness {witness:?}");
-        match index.clearance(&t, need, cap) {
-            None => {
-                assert!(brute < need, "refused at distance {brute} >= {need}");
-                refused += 1;
-            }
-            Some(l) => {
-                assert!(brute >= need, "accepted at distance {brute} < {need}");
-                let top = brute.min(need + cap);
-                assert!(
-                    l >= need && l <= top * (1.0 + 1e-12),
-                    "{need} <= {l} <= {top}"
-                );
-                ratios.push(l / top);
-            }
-        }
-    }
-    assert!(refused > 0 && !ratios.is_empty(), "{refused} refused");
-    ratios.sort_by(f64::total_cmp);
-    let median = ratios[ratios.len() / 2];
-    println!("{refused} refused, median bound / distance {median:.3}");
-    assert!(median > 0.3, "median bound / distance {median}");
-}
-
-#[test]
-fn clearance_query_agrees_with_brute_force() {
-    clearance_agrees_with_brute_force(&icosphere(4, 1.0, [0.0; 3]), 400);
-    let Some(dir) = shared_meshes() else { return };
-    let fandisk = cagegen::io::read_mesh(&dir.join("fandisk.obj")).unwrap();
-    clearance_agrees_with_brute_force(&fandisk, 300);
 }

@@ -13,7 +13,7 @@ use cagegen::coords::{
     green_stretch_factors, green_weights, mean_value_weights, CoordsError, CoordsOptions,
     GreenWeights, MeanValueWeights, Mismatch, WeightsKind,
 };
-use cagegen::mesh::TriMesh;
+use cagegen::TriMesh;
 
 // ---------------------------------------------------------------------------------------------
 // Small vector helpers and a deterministic random source.

@@ -56,7 +56,7 @@ fn compare(name: &str, mesh_path: &Path, mesh: &TriMesh, c: &TriMesh) -> bool {
         code == 0,
         ours.valid,
         "{name}: verdicts differ: {:?} vs {}",
-        ours.reasons,
+        ours.failures,
         theirs["reasons"]
     );
     assert_eq!(tc["faces"].as_u64(), Some(ours.cage.faces as u64), "{name}");

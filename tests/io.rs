@@ -13,7 +13,7 @@ use cagegen::io::{
     read_mesh, read_mesh_from_bytes, same_file, write_atomic, write_mesh, write_mesh_to,
     write_mesh_with, Faces, Format, IoError, IoErrorKind, PlyEncoding, WriteOptions,
 };
-use cagegen::mesh::TriMesh;
+use cagegen::TriMesh;
 
 // ---------------------------------------------------------------------------------------------
 // Helpers

@@ -2,8 +2,8 @@
 //! homeomorphic mode, genus kept where the mesh has one, and the paper's cage sizes at 16^3.
 
 mod common;
-use cagegen::frame::{frame, FrameKind};
-use cagegen::mesh::facts;
+use cagegen::facts;
+use cagegen::stages::{frame, FrameKind};
 use cagegen::{cage, check, CageOptions, CheckOptions, TriMesh};
 use rayon::prelude::*;
 use serde_json::Value;
@@ -52,7 +52,7 @@ fn valid_cage(c: &Case, opts: &CageOptions) -> cagegen::Cage {
         &out.mesh,
         &CheckOptions::default().with_margin(margin),
     );
-    assert!(r.valid, "{}: {:?}", c.file, r.reasons);
+    assert!(r.valid, "{}: {:?}", c.file, r.failures);
     assert!(
         r.enclosure.min_gap >= margin,
         "{}: gap {}",
@@ -128,7 +128,7 @@ fn quads_describe_the_same_cage_as_the_triangles() {
     let out = valid_cage(c, &CageOptions::default().with_quads(true));
     let quads = out.quads.as_ref().unwrap();
     assert_eq!(quads.len() * 2, out.mesh.triangles.len());
-    assert_eq!(cagegen::extract::split_quads(quads), out.mesh.triangles);
+    assert_eq!(cagegen::stages::split_quads(quads), out.mesh.triangles);
 }
 
 #[test]

@@ -6,10 +6,10 @@ mod common;
 use common::icosphere;
 use std::path::PathBuf;
 
-use cagegen::mesh::TriMesh;
 use cagegen::render::{
     coverage_masks, render, Image, Projection, RenderError, RenderOptions, Role, View,
 };
+use cagegen::TriMesh;
 
 // ------------------------------------------------------------------------------------------
 // Test meshes.

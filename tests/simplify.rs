@@ -2,8 +2,8 @@
 //! for, is valid, and keeps the genus in homeomorphic mode.
 
 mod common;
-use cagegen::mesh::facts;
-use cagegen::{cage, cage_sequence, check, Cage, CageOptions, CheckOptions, CheckReport, TriMesh};
+use cagegen::facts;
+use cagegen::{cage, cages, check, Cage, CageOptions, CheckOptions, CheckReport, TriMesh};
 
 /// The public checker's verdict on a cage, at the margin the pipeline kept.
 fn check_at_margin(mesh: &TriMesh, c: &Cage) -> CheckReport {
@@ -24,13 +24,14 @@ fn targets_are_met_exactly_and_every_cage_is_valid() {
     for (file, genus) in [("Kitten.off", 1), ("bones.off", 0)] {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
         let opts = CageOptions::default().with_homeomorphic(true);
-        let cages = cage_sequence(&mesh, &opts, &[250, 100], &|_| {}).unwrap();
+        let opts = opts.with_target_vertices(250).with_target_vertices(100);
+        let cages = cages(&mesh, &opts, &|_| std::ops::ControlFlow::Continue(())).unwrap();
         assert_eq!(cages.len(), 2);
         for (c, want) in cages.iter().zip([250, 100]) {
             assert_eq!(c.mesh.positions.len(), want, "{file}");
             assert_eq!(c.report.cage_vertices, want);
             let r = check_at_margin(&mesh, c);
-            assert!(r.valid, "{file} at {want}: {:?}", r.reasons);
+            assert!(r.valid, "{file} at {want}: {:?}", r.failures);
             let f = facts(&c.mesh);
             if file != "bones.off" {
                 assert_eq!(
@@ -72,7 +73,7 @@ fn impossible_targets_are_clear_errors() {
     ] {
         assert!(matches!(
             cage(&mesh, &opts),
-            Err(cagegen::Error::BadOption(_))
+            Err(cagegen::Error::BadOption { .. })
         ));
     }
 }
@@ -108,7 +109,7 @@ fn cages_of_500_faces_are_tight() {
                 .with_margin(c.report.margin)
                 .with_hull(false),
         );
-        assert!(r.valid, "{file}: {:?}", r.reasons);
+        assert!(r.valid, "{file}: {:?}", r.failures);
         let t = r.tightness;
         let ratio = t.volume_ratio.unwrap();
         assert!(ratio <= volume_ratio, "{file}: volume ratio {ratio}");
@@ -152,13 +153,16 @@ fn the_torus_cage_keeps_its_tunnel_open() {
         .map(|p| (p[0] - centre[0]).hypot(p[1] - centre[1]))
         .fold(f64::INFINITY, f64::min);
     assert!(hole > 0.1 * thickness, "no hole found: {hole}");
-    let w = cagegen::check::winding::WindingIndex::new(&c.mesh);
     for i in 0..=8 {
         let r = 0.5 * hole * i as f64 / 8.0;
         for j in 0..16 {
             let a = std::f64::consts::TAU * j as f64 / 16.0;
-            let q = glam::DVec3::new(centre[0] + r * a.cos(), centre[1] + r * a.sin(), centre[2]);
-            assert_eq!(w.winding_integer(q), 0, "{q} is inside the cage");
+            let q = [centre[0] + r * a.cos(), centre[1] + r * a.sin(), centre[2]];
+            let w = c.mesh.winding_number(q);
+            assert!(
+                w.abs() < 0.5,
+                "{q:?} is inside the cage (winding number {w})"
+            );
         }
     }
 }
@@ -181,7 +185,7 @@ fn an_open_scan_keeps_its_genus_at_a_target() {
     let c = cage(&mesh, &opts).unwrap();
     assert_eq!(c.mesh.positions.len(), 250);
     let r = check_at_margin(&mesh, &c);
-    assert!(r.valid, "{:?}", r.reasons);
+    assert!(r.valid, "{:?}", r.failures);
     let f = facts(&c.mesh);
     assert_eq!((f.components, f.genus), (1, Some(0)));
 }
@@ -211,12 +215,13 @@ fn every_shared_mesh_meets_1000_250_and_100_vertices() {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
         let genus = facts(&mesh).genus;
         let opts = CageOptions::default().with_homeomorphic(true);
-        let cages = cage_sequence(&mesh, &opts, &targets, &|_| {}).unwrap();
+        let opts = opts.with_targets(targets.map(cagegen::Target::Vertices));
+        let cages = cages(&mesh, &opts, &|_| std::ops::ControlFlow::Continue(())).unwrap();
         assert_eq!(cages.len(), 3, "{file}");
         for (c, want) in cages.iter().zip(targets) {
             assert_eq!(c.mesh.positions.len(), want, "{file}");
             let r = check_at_margin(&mesh, c);
-            assert!(r.valid, "{file} at {want}: {:?}", r.reasons);
+            assert!(r.valid, "{file} at {want}: {:?}", r.failures);
             if genus.is_some() {
                 assert_eq!(facts(&c.mesh).genus, genus, "{file} at {want}");
             }

@@ -5,11 +5,11 @@
 
 mod common;
 
-use cagegen::check::MeshIndex;
 use cagegen::subdiv::{
     catmull_clark_limit_matrix, catmull_clark_matrix, fit, loop_limit_matrix,
     loop_subdivision_matrix, ControlMesh, FitOptions, FitResult, SparseMatrix, SubdivError,
 };
+use cagegen::MeshIndex;
 use cagegen::{cage, CageOptions, TriMesh};
 use glam::DVec3;
 use std::collections::{BTreeSet, HashMap};

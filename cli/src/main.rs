@@ -4,9 +4,9 @@
 //! input (the message names the file and the problem), 3 an internal error.
 
 use anyhow::{anyhow, Context, Result};
-use cagegen::frame::FrameKind;
 use cagegen::io::{self, Faces};
 use cagegen::render::{self, RenderOptions, View};
+use cagegen::FrameKind;
 use cagegen::{CageOptions, CheckOptions, TriMesh};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -297,7 +297,7 @@ fn cage_options(a: &CageArgs) -> CageOptions {
     if let Some(f) = a.sparse_factor {
         o = o.with_sparse_factor(f);
     }
-    if let [t] = a.target_vertices[..] {
+    for &t in &a.target_vertices {
         o = o.with_target_vertices(t);
     }
     if let Some(f) = a.target_faces {
@@ -340,14 +340,15 @@ fn run_cage(a: &CageArgs) -> Result<u8, Failure> {
     bar.set_message("reading");
     let mesh = read(&a.input)?;
     let opts = cage_options(a);
-    let stage = |s: &str| bar.set_message(s.to_string());
-    let sequence = a.target_vertices.len() > 1;
-    let cages = if sequence {
-        cagegen::cage_sequence(&mesh, &opts, &a.target_vertices, &stage)
-    } else {
-        cagegen::cage_with_progress(&mesh, &opts, &stage).map(|c| vec![c])
-    }
-    .map_err(|e| lib_failure(&a.input, e))?;
+    let progress = |p: &cagegen::Progress| {
+        bar.set_message(match p.fraction {
+            Some(f) => format!("{} {:.0}%", p.stage, 100.0 * f),
+            None => p.stage.to_string(),
+        });
+        std::ops::ControlFlow::Continue(())
+    };
+    let sequence = opts.targets.len() > 1;
+    let cages = cagegen::cages(&mesh, &opts, &progress).map_err(|e| lib_failure(&a.input, e))?;
     bar.set_message("writing");
     for cage in &cages {
         let n = cage.report.cage_vertices;
@@ -383,7 +384,7 @@ fn run_cage(a: &CageArgs) -> Result<u8, Failure> {
 }
 
 fn lib_failure(input: &Path, e: cagegen::Error) -> Failure {
-    let code = if matches!(e, cagegen::Error::Bug(_)) {
+    let code = if matches!(e, cagegen::Error::Bug { .. }) {
         3
     } else {
         2
@@ -591,7 +592,8 @@ fn run_check(a: &CheckArgs) -> Result<u8, Failure> {
     if r.valid {
         println!("VALID");
     } else {
-        println!("INVALID: {}", r.reasons.join("; "));
+        let why: Vec<String> = r.failures.iter().map(|f| f.to_string()).collect();
+        println!("INVALID: {}", why.join("; "));
     }
     if let Some(j) = &a.json {
         let v = serde_json::to_value(&r).unwrap_or(serde_json::Value::Null);

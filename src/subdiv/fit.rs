@@ -34,9 +34,9 @@
 use super::sparse::{RowBuilder, SparseMatrix};
 use super::topology::Topology;
 use super::{ControlMesh, SubdivError};
-use crate::check::bvh::Bvh;
-use crate::check::predicates::{closest_point_triangle, point_triangle_distance2, tri_aabb, Tri};
-use crate::check::MeshIndex;
+use crate::geom::bvh::Bvh;
+use crate::geom::predicates::{closest_point_triangle, point_triangle_distance2, tri_aabb, Tri};
+use crate::mesh::MeshIndex;
 use crate::mesh::TriMesh;
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};

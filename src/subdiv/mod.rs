@@ -27,6 +27,7 @@ mod topology;
 pub use fit::{fit, FitIteration, FitOptions, FitResult, FitTimings};
 pub use sparse::SparseMatrix;
 
+use crate::extract::split_quads;
 use crate::mesh::TriMesh;
 use topology::Topology;
 
@@ -438,11 +439,4 @@ impl ControlMesh {
         let positions = fine.limit_positions()?;
         Ok(TriMesh::new(positions, fine.triangles()))
     }
-}
-
-fn split_quads(quads: &[[u32; 4]]) -> Vec<[u32; 3]> {
-    quads
-        .iter()
-        .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
-        .collect()
 }

@@ -3,7 +3,7 @@
 //! one fan of faces. Boundaries (edges on one face) are allowed.
 
 use super::SubdivError;
-use crate::mesh::DisjointSets;
+use crate::mesh::{group_by_key as csr, DisjointSets};
 use std::collections::HashMap;
 
 /// Stands for "no face" on the far side of a boundary edge.
@@ -169,22 +169,4 @@ impl Topology {
         }
         Ok(())
     }
-}
-
-/// Groups `(key, value)` pairs by key into offsets and values, values in input order.
-fn csr(n: usize, pairs: impl Iterator<Item = (u32, u32)> + Clone) -> (Vec<usize>, Vec<u32>) {
-    let mut ptr = vec![0usize; n + 1];
-    for (k, _) in pairs.clone() {
-        ptr[k as usize + 1] += 1;
-    }
-    for i in 0..n {
-        ptr[i + 1] += ptr[i];
-    }
-    let mut fill = ptr.clone();
-    let mut vals = vec![0u32; ptr[n]];
-    for (k, v) in pairs {
-        vals[fill[k as usize]] = v;
-        fill[k as usize] += 1;
-    }
-    (ptr, vals)
 }

@@ -19,7 +19,6 @@ use super::bvh::{Aabb, Bvh};
 use super::predicates::{coplanar_point_in_triangle, is_degenerate, orient3d, tri_aabb, Tri};
 use crate::mesh::TriMesh;
 use glam::DVec3;
-use rayon::prelude::*;
 use std::f64::consts::PI;
 
 /// Meshes up to this many faces get exact winding numbers in [`WindingIndex::winding_integer`].
@@ -31,11 +30,20 @@ const BETA: f64 = 2.5;
 /// Signed solid angle of triangle `t` seen from `q`, over `4 pi`.
 #[inline]
 pub fn triangle_winding(q: DVec3, t: &Tri) -> f64 {
-    let (a, b, c) = (t[0] - q, t[1] - q, t[2] - q);
-    let (la, lb, lc) = (a.length(), b.length(), c.length());
-    let det = a.dot(b.cross(c));
-    let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
-    2.0 * det.atan2(den) / (4.0 * PI)
+    let v = t.map(|c| c - q);
+    let r = v.map(|c| c.length());
+    solid_angle(&v, &r, v[0].dot(v[1].cross(v[2]))) / (4.0 * PI)
+}
+
+/// Signed solid angle of a triangle seen from the origin, from the corner vectors `v`, their
+/// lengths `r` and the determinant `det = v0 . (v1 x v2)`, computed as exactly as the caller
+/// can (Van Oosterom and Strackee 1983). `atan2` keeps the full range `(-2 pi, 2 pi]` and the
+/// accuracy near a face.
+#[inline]
+pub fn solid_angle(v: &[DVec3; 3], r: &[f64; 3], det: f64) -> f64 {
+    let denom =
+        r[0] * r[1] * r[2] + v[0].dot(v[1]) * r[2] + v[0].dot(v[2]) * r[1] + v[1].dot(v[2]) * r[0];
+    2.0 * det.atan2(denom)
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -281,7 +289,9 @@ impl WindingIndex {
     }
 
     /// Integer winding numbers of many points, in parallel.
+    #[cfg(test)]
     pub fn winding_integers(&self, points: &[DVec3]) -> Vec<i64> {
+        use rayon::prelude::*;
         points
             .par_iter()
             .map(|&q| self.winding_integer(q))

@@ -7,12 +7,12 @@
 //! documented errors, and the hulls of the shared mesh corpus.
 
 use cagegen::hull::{convex_hull, convex_hull_volume, HullError, MAX_COORDINATE};
-use cagegen::mesh::TriMesh;
+use cagegen::TriMesh;
 use robust::{orient2d, orient3d, Coord, Coord3D};
 use std::collections::{BTreeSet, HashMap, HashSet};
 use std::path::PathBuf;
 
-mod common;
+use super::common;
 use common::Rng;
 
 // ---------------------------------------------------------------------------------------------

@@ -210,6 +210,7 @@ impl Bvh {
     }
 
     /// Number of items.
+    #[cfg(test)]
     pub fn len(&self) -> usize {
         self.order.len()
     }

@@ -239,21 +239,17 @@ pub fn tri_tri_overlap_shared_edge(u: DVec3, v: DVec3, a: DVec3, b: DVec3) -> bo
     (sa > 0.0 && sb > 0.0) || (sa < 0.0 && sb < 0.0) || sb == 0.0
 }
 
-/// Squared distance from `p` to the segment `ab` (which may be a point).
-pub fn point_segment_distance2(p: DVec3, a: DVec3, b: DVec3) -> f64 {
-    let ab = b - a;
-    let l2 = ab.length_squared();
-    let t = if l2 > 0.0 {
-        ((p - a).dot(ab) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (a + ab * t).distance_squared(p)
-}
-
 /// The point of triangle `t` nearest to `p` (Ericson 5.1.5); degenerate triangles fall back to
 /// their edges.
+#[inline]
 pub fn closest_point_triangle(p: DVec3, t: &Tri) -> DVec3 {
+    closest_point_triangle_bary(p, t).0
+}
+
+/// [`closest_point_triangle`] with the barycentric coordinates of the point (Ericson,
+/// Real-Time Collision Detection, 5.1.5: Voronoi regions of the vertices, then the edges, then
+/// the face).
+pub fn closest_point_triangle_bary(p: DVec3, t: &Tri) -> (DVec3, [f64; 3]) {
     let [a, b, c] = *t;
     let (ab, ac, ap) = (b - a, c - a, p - a);
     // Regression (found by property tests): with two coincident corners the edge-region
@@ -263,32 +259,32 @@ pub fn closest_point_triangle(p: DVec3, t: &Tri) -> DVec3 {
     }
     let (d1, d2) = (ab.dot(ap), ac.dot(ap));
     if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
+        return (a, [1.0, 0.0, 0.0]);
     }
     let bp = p - b;
     let (d3, d4) = (ab.dot(bp), ac.dot(bp));
     if d3 >= 0.0 && d4 <= d3 {
-        return b;
+        return (b, [0.0, 1.0, 0.0]);
     }
     let vc = d1 * d4 - d3 * d2;
     if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
         let v = d1 / (d1 - d3);
-        return a + ab * v;
+        return (a + ab * v, [1.0 - v, v, 0.0]);
     }
     let cp = p - c;
     let (d5, d6) = (ab.dot(cp), ac.dot(cp));
     if d6 >= 0.0 && d5 <= d6 {
-        return c;
+        return (c, [0.0, 0.0, 1.0]);
     }
     let vb = d5 * d2 - d1 * d6;
     if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
         let w = d2 / (d2 - d6);
-        return a + ac * w;
+        return (a + ac * w, [1.0 - w, 0.0, w]);
     }
     let va = d3 * d6 - d5 * d4;
     if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
         let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return b + (c - b) * w;
+        return (b + (c - b) * w, [0.0, 1.0 - w, w]);
     }
     let denom = va + vb + vc;
     if denom.is_nan() || denom <= 0.0 || !denom.is_finite() {
@@ -297,32 +293,38 @@ pub fn closest_point_triangle(p: DVec3, t: &Tri) -> DVec3 {
     let (v, w) = (vb / denom, vc / denom);
     let q = a + ab * v + ac * w;
     if q.is_finite() {
-        q
+        (q, [1.0 - v - w, v, w])
     } else {
         closest_of_edges(p, t)
     }
 }
 
-/// The nearest point of the three edges of `t`: the answer for a degenerate triangle.
-fn closest_of_edges(p: DVec3, t: &Tri) -> DVec3 {
-    let [a, b, c] = *t;
-    [
-        closest_on_segment(p, a, b),
-        closest_on_segment(p, b, c),
-        closest_on_segment(p, c, a),
-    ]
-    .into_iter()
-    .min_by(|x, y| x.distance_squared(p).total_cmp(&y.distance_squared(p)))
-    .unwrap_or(a)
+/// The nearest point of the three edges of `t`, with its barycentric coordinates: the answer
+/// for a degenerate triangle.
+fn closest_of_edges(p: DVec3, t: &Tri) -> (DVec3, [f64; 3]) {
+    let a = t[0];
+    let on = |i: usize, j: usize| {
+        let (q, s) = closest_on_segment(p, t[i], t[j]);
+        let mut bary = [0.0; 3];
+        bary[i] = 1.0 - s;
+        bary[j] = s;
+        (q, bary)
+    };
+    [on(0, 1), on(1, 2), on(2, 0)]
+        .into_iter()
+        .min_by(|x, y| x.0.distance_squared(p).total_cmp(&y.0.distance_squared(p)))
+        .unwrap_or((a, [1.0, 0.0, 0.0]))
 }
 
-fn closest_on_segment(p: DVec3, a: DVec3, b: DVec3) -> DVec3 {
+/// The nearest point of segment `ab` to `p` and its parameter along the segment.
+fn closest_on_segment(p: DVec3, a: DVec3, b: DVec3) -> (DVec3, f64) {
     let ab = b - a;
     let l2 = ab.length_squared();
     if l2 > 0.0 {
-        a + ab * ((p - a).dot(ab) / l2).clamp(0.0, 1.0)
+        let s = ((p - a).dot(ab) / l2).clamp(0.0, 1.0);
+        (a + ab * s, s)
     } else {
-        a
+        (a, 0.0)
     }
 }
 
@@ -515,6 +517,36 @@ pub fn tri_box_overlap(center: DVec3, half: DVec3, t: &Tri) -> bool {
         }
     }
     true
+}
+
+/// Whether two faces of one mesh meet other than along what they share: `ft`/`fu` are the
+/// vertex indices of the faces with corners `a`/`b` (shared indices mean a shared edge or
+/// vertex, which may touch).
+pub fn faces_meet_with(ft: [u32; 3], a: &Tri, fu: [u32; 3], b: &Tri) -> bool {
+    let mut shared = [(0usize, 0usize); 3];
+    let mut n = 0;
+    for i in 0..3 {
+        for j in 0..3 {
+            if ft[i] == fu[j] && n < 3 {
+                shared[n] = (i, j);
+                n += 1;
+            }
+        }
+    }
+    match n {
+        0 => tri_tri_intersect(a, b),
+        1 => {
+            let (i, j) = shared[0];
+            let ra = [a[i], a[(i + 1) % 3], a[(i + 2) % 3]];
+            let rb = [b[j], b[(j + 1) % 3], b[(j + 2) % 3]];
+            tri_tri_intersect_shared_vertex(&ra, &rb)
+        }
+        2 => {
+            let ((i0, j0), (i1, j1)) = (shared[0], shared[1]);
+            tri_tri_overlap_shared_edge(a[i0], a[i1], a[3 - i0 - i1], b[3 - j0 - j1])
+        }
+        _ => true,
+    }
 }
 
 #[cfg(test)]

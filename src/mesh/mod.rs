@@ -15,8 +15,12 @@ pub struct TriMesh {
     pub triangles: Vec<[u32; 3]>,
 }
 
-use crate::check::predicates::Tri;
+use crate::geom::bvh::Aabb;
+use crate::geom::predicates::Tri;
+
+mod index;
 use glam::DVec3;
+pub use index::MeshIndex;
 
 impl TriMesh {
     /// A mesh from its arrays.
@@ -52,6 +56,26 @@ impl TriMesh {
             .sum()
     }
 
+    /// Generalized winding number of the mesh at `p` (Jacobson et al. 2013): 1 inside an
+    /// outward closed mesh, 0 outside, fractional near holes. Summed over every face: for
+    /// one-off queries on a cage; the pipeline and the checker use a hierarchy.
+    ///
+    /// ```
+    /// use cagegen::TriMesh;
+    /// let tet = TriMesh::new(
+    ///     vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+    ///     vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+    /// );
+    /// assert!((tet.winding_number([0.1, 0.1, 0.1]) - 1.0).abs() < 1e-12);
+    /// assert!(tet.winding_number([2.0, 0.0, 0.0]).abs() < 1e-12);
+    /// ```
+    pub fn winding_number(&self, p: [f64; 3]) -> f64 {
+        let q = DVec3::from(p);
+        (0..self.triangles.len())
+            .map(|t| crate::geom::winding::triangle_winding(q, &self.tri(t)))
+            .sum()
+    }
+
     /// Total surface area.
     pub fn area(&self) -> f64 {
         (0..self.triangles.len())
@@ -63,8 +87,7 @@ impl TriMesh {
     }
 
     /// Bounding box of the vertices that faces use.
-    pub fn bounds(&self) -> crate::check::bvh::Aabb {
-        use crate::check::bvh::Aabb;
+    pub fn bounds(&self) -> Aabb {
         use rayon::prelude::*;
         self.triangles
             .par_iter()
@@ -214,6 +237,7 @@ pub fn face_components(mesh: &TriMesh) -> (usize, Vec<u32>) {
 
 /// Topological facts about one connected component.
 #[derive(Clone, Debug, PartialEq, Serialize)]
+#[non_exhaustive]
 pub struct ComponentFacts {
     /// Faces in the component.
     pub faces: usize,
@@ -239,6 +263,7 @@ pub struct ComponentFacts {
 
 /// Facts about a whole mesh.
 #[derive(Clone, Debug, PartialEq, Serialize)]
+#[non_exhaustive]
 pub struct MeshFacts {
     /// Vertex records.
     pub vertices: usize,
@@ -429,24 +454,34 @@ pub fn vertex_faces(mesh: &TriMesh) -> (Vec<u32>, Vec<u32>) {
 
 /// [`vertex_faces`] for `nv` vertices and these triangles.
 pub fn vertex_faces_of(nv: usize, triangles: &[[u32; 3]]) -> (Vec<u32>, Vec<u32>) {
-    let mut start = vec![0u32; nv + 1];
-    for t in triangles {
-        for &i in t {
-            start[i as usize + 1] += 1;
-        }
+    let pairs = triangles
+        .iter()
+        .enumerate()
+        .flat_map(|(f, t)| t.iter().map(move |&i| (i, f as u32)));
+    let (start, faces) = group_by_key(nv, pairs);
+    (start.into_iter().map(|s| s as u32).collect(), faces)
+}
+
+/// Groups `(key, value)` pairs with keys below `n` into a compressed table: the values of key
+/// `k` are `values[start[k]..start[k + 1]]`, in input order.
+pub(crate) fn group_by_key(
+    n: usize,
+    pairs: impl Iterator<Item = (u32, u32)> + Clone,
+) -> (Vec<usize>, Vec<u32>) {
+    let mut start = vec![0usize; n + 1];
+    for (k, _) in pairs.clone() {
+        start[k as usize + 1] += 1;
     }
-    for i in 0..nv {
+    for i in 0..n {
         start[i + 1] += start[i];
     }
     let mut fill = start.clone();
-    let mut faces = vec![0u32; start[nv] as usize];
-    for (f, t) in triangles.iter().enumerate() {
-        for &i in t {
-            faces[fill[i as usize] as usize] = f as u32;
-            fill[i as usize] += 1;
-        }
+    let mut values = vec![0u32; start[n]];
+    for (k, v) in pairs {
+        values[fill[k as usize]] = v;
+        fill[k as usize] += 1;
     }
-    (start, faces)
+    (start, values)
 }
 
 #[cfg(test)]

@@ -1,5 +1,5 @@
-//! Property tests of the geometric predicates (`cagegen::check::predicates`) and the winding
-//! numbers (`cagegen::check::winding::WindingIndex`) against slow references in exact integer
+//! Property tests of the geometric predicates (`cagegen::geom::predicates`) and the winding
+//! numbers (`cagegen::geom::winding::WindingIndex`) against slow references in exact integer
 //! arithmetic.
 //!
 //! In: triangles, segments, boxes and points on small integer grids, where coplanar, collinear,
@@ -30,16 +30,16 @@
 //! properties: `point_triangle_distance2` is NaN on a triangle with two coincident corners
 //! (`tests/regressions.rs`), and `winding_integer` rounds wrong inside 200 nested layers (below).
 //! Each property runs a bounded number of cases (a second or two in release mode); a failure is
-//! saved in `tests/predicates_prop.proptest-regressions` and replayed first.
+//! saved in `src/tests/predicates_prop.proptest-regressions` and replayed first.
 
-mod common;
+use super::common;
 
-use cagegen::check::predicates::{
+use cagegen::geom::predicates::{
     point_triangle_distance2, seg_seg_intersect, seg_tri_intersect, segment_segment_distance2,
     tri_box_overlap, tri_tri_distance, tri_tri_intersect, tri_tri_intersect_shared_vertex,
     tri_tri_overlap_shared_edge, tri_tri_separated,
 };
-use cagegen::check::winding::{triangle_winding, WindingIndex};
+use cagegen::geom::winding::{triangle_winding, WindingIndex};
 use cagegen::TriMesh;
 use glam::DVec3;
 use proptest::prelude::*;

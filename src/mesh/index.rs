@@ -1,0 +1,328 @@
+//! The dense mesh prepared for queries: its triangles in a hierarchy, one point of each
+//! connected part, and the clearance and distance queries the smoothing, the simplification,
+//! the fitting and the checker ask of it.
+
+use super::{face_components, facts_and_components, MeshFacts, TriMesh};
+use crate::geom::bvh::{box_box_distance2, Aabb, Bvh};
+use crate::geom::plane::Plane;
+use crate::geom::predicates::{self, point_triangle_distance2};
+use crate::geom::predicates::{
+    tri_aabb, tri_box_overlap, tri_tri_distance, tri_tri_separated, Tri,
+};
+use glam::DVec3;
+use rayon::prelude::*;
+/// The dense mesh prepared for queries: its triangles, a hierarchy over them, and one point of
+/// each connected part. Build it once with [`MeshIndex::new`] and share it between the stages
+/// that take one ([`smooth`](crate::stages::smooth), [`simplify`](crate::stages::simplify)).
+#[derive(Clone, Debug)]
+pub struct MeshIndex {
+    /// Triangle corners, in the hierarchy's leaf order (neighbours in space are neighbours in
+    /// memory); `tris[k]` is face `face_of[k]` of the mesh.
+    pub(crate) tris: Vec<Tri>,
+    /// The mesh face of each entry of `tris`.
+    pub(crate) face_of: Vec<u32>,
+    /// Hierarchy over `tris`.
+    pub(crate) bvh: Bvh,
+    /// Connected part of each mesh face (mesh face order).
+    pub(crate) face_component: Vec<u32>,
+    /// One vertex of each connected part (the first corner of its first face).
+    pub(crate) representatives: Vec<DVec3>,
+    /// Hierarchy over the representatives, as points.
+    pub(crate) representative_bvh: Bvh,
+    /// Box of the mesh.
+    pub(crate) bounds: Aabb,
+}
+
+impl MeshIndex {
+    /// Prepares `mesh` (world coordinates).
+    pub fn new(mesh: &TriMesh) -> MeshIndex {
+        let (tree, (n, face_component)) =
+            rayon::join(|| Tree::build(mesh), || face_components(mesh));
+        tree.with_parts(mesh, n, face_component)
+    }
+
+    /// The index and the mesh's [`facts`](crate::mesh::facts), which count the same connected
+    /// parts: one pass finds them for both.
+    pub(crate) fn with_facts(mesh: &TriMesh) -> (MeshIndex, MeshFacts) {
+        let (tree, (facts, face_component)) =
+            rayon::join(|| Tree::build(mesh), || facts_and_components(mesh));
+        (
+            tree.with_parts(mesh, facts.components, face_component),
+            facts,
+        )
+    }
+
+    /// Whether triangle `t` keeps at least `margin` from every mesh face (exactly disjoint when
+    /// `margin` is zero).
+    pub(crate) fn clear_of(&self, t: &Tri, margin: f64) -> bool {
+        let q = tri_aabb(t).dilate(margin);
+        // A node is entered only when the triangle itself, not just its box, comes within the
+        // margin of the node's box (max norm): tilted faces have large boxes.
+        let slack = DVec3::splat(margin * (1.0 + 1e-9));
+        self.bvh.visit(
+            |b| b.overlaps(&q) && tri_box_overlap(b.center(), (b.max - b.min) * 0.5 + slack, t),
+            |i| tri_tri_separated(t, &self.tris[i as usize], margin),
+        )
+    }
+
+    /// Distance from triangle `t` to the mesh when it is below `cap`, else `cap` (zero when
+    /// they meet).
+    pub(crate) fn triangle_distance_capped(&self, t: &Tri, cap: f64) -> f64 {
+        let b = tri_aabb(t);
+        let mut best = cap * cap;
+        // Distance to the face's plane bounds the distance to the face from below; for a box,
+        // its nearest corner along the normal gives the bound.
+        let plane = Plane::of(t);
+        let plane_gap = |bx: &Aabb| -> f64 {
+            let g = plane.box_gap(bx);
+            if g > 0.0 {
+                g * g
+            } else {
+                0.0
+            }
+        };
+        self.bvh
+            .nearest_by(
+                cap * cap,
+                |nb| box_box_distance2(&b, nb).max(plane_gap(nb)),
+                &mut |i| {
+                    let m = &self.tris[i as usize];
+                    // The boxes bound the distance from below; skip what cannot beat the best.
+                    let mb = tri_aabb(m);
+                    if box_box_distance2(&b, &mb).max(plane_gap(&mb)) >= best {
+                        return f64::INFINITY;
+                    }
+                    let d = tri_tri_distance(t, m);
+                    best = best.min(d * d);
+                    d * d
+                },
+            )
+            .map_or(cap, |(_, d2)| d2.sqrt())
+    }
+
+    /// A lower bound of the distance from triangle `t` to the mesh, when that distance is at
+    /// least `need`; `None` when some mesh face comes closer than `need`. The bound is at most
+    /// `need + cap`, and it is loose by design: a subtree whose box is far from `t` compared
+    /// with its own size gives its box distance without being opened (the opening test of
+    /// Barnes and Hut), and a mesh face gives the distance of its box or of its corners to the
+    /// plane of `t` unless those come within `need`. Only faces that come that close get the
+    /// exact distance, so a query costs about the logarithm of `cap / need` times the mesh
+    /// faces in view instead of every face within `cap`. What is proved is the same: `None`
+    /// only on an exact distance below `need`, otherwise every mesh face at least the bound away.
+    pub(crate) fn clearance(&self, t: &Tri, need: f64, cap: f64) -> Option<f64> {
+        self.clearance_with_witness(t, need, cap, &mut None)
+    }
+
+    /// [`MeshIndex::clearance`] that first tries `witness`, an entry of `tris` that came close
+    /// before (a face that moved a little usually fails against the same mesh face), and
+    /// leaves in it the nearest entry measured exactly, if any.
+    pub(crate) fn clearance_with_witness(
+        &self,
+        t: &Tri,
+        need: f64,
+        cap: f64,
+        witness: &mut Option<u32>,
+    ) -> Option<f64> {
+        if let Some(w) = *witness {
+            if tri_tri_distance(t, &self.tris[w as usize]) < need {
+                return None;
+            }
+        }
+        /// A subtree is summarised by its box distance when its diagonal is at most this
+        /// fraction of that distance: the bound then loses at most about a third.
+        const OPEN: f64 = 0.5;
+        if self.bvh.is_empty() {
+            return Some(need + cap);
+        }
+        let b = tri_aabb(t);
+        let plane = Plane::of(t);
+        // Distance from a box to the plane of `t` and the box-box distance both bound the
+        // distance from `t` to anything in the box from below.
+        let lower = |bx: &Aabb| -> f64 { box_box_distance2(&b, bx).sqrt().max(plane.box_gap(bx)) };
+        let mut bound = need + cap;
+        let mut nearest = f64::INFINITY;
+        let mut stack = [(0usize, 0.0f64); 64];
+        let mut top = 1;
+        stack[0] = (0, lower(self.bvh.node_box(0)));
+        while top > 0 {
+            top -= 1;
+            let (k, lb) = stack[top];
+            if lb >= bound {
+                continue;
+            }
+            let bx = self.bvh.node_box(k);
+            if lb >= need && (bx.max - bx.min).length() <= OPEN * lb {
+                bound = lb;
+                continue;
+            }
+            if self.bvh.is_leaf(k) {
+                for &i in self.bvh.leaf_items(k) {
+                    let m = &self.tris[i as usize];
+                    let mb = tri_aabb(m);
+                    // The corners' distances to the plane of `t`, when all on one side.
+                    let [d0, d1, d2] = m.map(|c| plane.signed_distance(c));
+                    let side = if d0 > 0.0 && d1 > 0.0 && d2 > 0.0 {
+                        d0.min(d1).min(d2)
+                    } else if d0 < 0.0 && d1 < 0.0 && d2 < 0.0 {
+                        (-d0).min(-d1).min(-d2)
+                    } else {
+                        0.0
+                    };
+                    let lm = box_box_distance2(&b, &mb).sqrt().max(side);
+                    if lm >= bound {
+                        continue;
+                    }
+                    if lm >= need {
+                        bound = lm;
+                        continue;
+                    }
+                    let d = tri_tri_distance(t, m);
+                    if d < need {
+                        *witness = Some(i);
+                        return None;
+                    }
+                    if d < nearest {
+                        nearest = d;
+                        *witness = Some(i);
+                    }
+                    bound = bound.min(d);
+                }
+            } else {
+                self.bvh.push_children(k, &lower, &mut stack, &mut top);
+            }
+        }
+        Some(bound)
+    }
+
+    /// Whether the closed box holds a representative point.
+    pub(crate) fn box_holds_representative(&self, b: &Aabb) -> bool {
+        !self
+            .representative_bvh
+            .visit_overlapping(b, |i| !b.contains(self.representatives[i as usize]))
+    }
+
+    /// Whether some mesh face comes within `r` of `p` (closed). Cheaper than
+    /// [`MeshIndex::closest_point`]: the search stops at the first face found.
+    pub(crate) fn within(&self, p: DVec3, r: f64) -> bool {
+        let r2 = r * r;
+        !self.bvh.visit(
+            |b| b.distance_squared(p) <= r2,
+            |i| point_triangle_distance2(p, &self.tris[i as usize]) > r2,
+        )
+    }
+
+    /// Distance from `p` to the mesh and the nearest point.
+    pub fn closest_point(&self, p: DVec3) -> Option<(DVec3, f64)> {
+        let (i, d2) = self
+            .bvh
+            .nearest(p, |i| point_triangle_distance2(p, &self.tris[i as usize]))?;
+        Some((
+            predicates::closest_point_triangle(p, &self.tris[i as usize]),
+            d2.sqrt(),
+        ))
+    }
+
+    /// Distance from `p` to the mesh, searching first below the distance to entry `hint` of
+    /// `tris` (the nearest entry of a point close by, when known) and updating `hint` to the
+    /// nearest entry of `p`. A good hint prunes most of the hierarchy from the start.
+    pub(crate) fn distance_with_hint(&self, p: DVec3, hint: &mut Option<u32>) -> f64 {
+        let mut best = f64::INFINITY;
+        if let Some(h) = *hint {
+            // Slightly above, so that the hinted face itself still counts.
+            best = point_triangle_distance2(p, &self.tris[h as usize]) * (1.0 + 1e-9)
+                + f64::MIN_POSITIVE;
+        }
+        for bound in [best, f64::INFINITY] {
+            let mut cut = bound;
+            let found = self.bvh.nearest_within(p, bound, &mut |i| {
+                let m = &self.tris[i as usize];
+                // Most faces of a leaf are farther than the best by their box alone.
+                if tri_aabb(m).distance_squared(p) >= cut {
+                    return f64::INFINITY;
+                }
+                let d = point_triangle_distance2(p, m);
+                cut = cut.min(d);
+                d
+            });
+            if let Some((i, d2)) = found {
+                *hint = Some(i);
+                return d2.sqrt();
+            }
+            if bound == f64::INFINITY {
+                break;
+            }
+        }
+        *hint = None;
+        0.0
+    }
+
+    /// Smallest distance from triangle `t` to the mesh.
+    pub fn triangle_distance(&self, t: &Tri) -> f64 {
+        let b = tri_aabb(t);
+        self.bvh
+            .nearest_by(f64::INFINITY, |n| box_box_distance2(&b, n), &mut |i| {
+                let d = tri_tri_distance(t, &self.tris[i as usize]);
+                d * d
+            })
+            .map_or(f64::INFINITY, |(_, d2)| d2.sqrt())
+    }
+}
+
+/// The part of a [`MeshIndex`] that does not depend on the connected parts.
+struct Tree {
+    tris: Vec<Tri>,
+    face_of: Vec<u32>,
+    bvh: Bvh,
+    bounds: Aabb,
+}
+
+impl Tree {
+    fn build(mesh: &TriMesh) -> Tree {
+        let boxes: Vec<Aabb> = (0..mesh.triangles.len())
+            .into_par_iter()
+            .map(|t| tri_aabb(&mesh.tri(t)))
+            .collect();
+        let mut bvh = Bvh::build(&boxes);
+        let face_of = bvh.renumber_in_leaf_order();
+        let tris: Vec<Tri> = face_of.par_iter().map(|&f| mesh.tri(f as usize)).collect();
+        Tree {
+            tris,
+            face_of,
+            bvh,
+            bounds: bvh_root(&boxes),
+        }
+    }
+
+    /// The index, given the `n` connected parts and the part of every face.
+    fn with_parts(self, mesh: &TriMesh, n: usize, face_component: Vec<u32>) -> MeshIndex {
+        let mut representatives = vec![DVec3::ZERO; n];
+        let mut seen = vec![false; n];
+        for (t, &c) in face_component.iter().enumerate() {
+            if !seen[c as usize] {
+                seen[c as usize] = true;
+                representatives[c as usize] = mesh.tri(t)[0];
+            }
+        }
+        let rboxes: Vec<Aabb> = representatives
+            .iter()
+            .map(|&p| Aabb { min: p, max: p })
+            .collect();
+        MeshIndex {
+            tris: self.tris,
+            face_of: self.face_of,
+            bvh: self.bvh,
+            face_component,
+            representative_bvh: Bvh::build(&rboxes),
+            representatives,
+            bounds: self.bounds,
+        }
+    }
+}
+
+/// The union of the boxes.
+fn bvh_root(boxes: &[Aabb]) -> Aabb {
+    boxes
+        .par_iter()
+        .copied()
+        .reduce(|| Aabb::EMPTY, Aabb::union)
+}
