@@ -17,6 +17,65 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
+//! Checking a cage made elsewhere (here a box around a tetrahedron) against the contract:
+//!
+//! ```
+//! use cagegen::{check, CheckOptions, TriMesh};
+//! let tet = TriMesh::new(
+//!     vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+//!     vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+//! );
+//! let (lo, hi) = (-0.5, 1.5);
+//! let corners: Vec<[f64; 3]> = (0..8)
+//!     .map(|i| [i & 1, (i >> 1) & 1, (i >> 2) & 1].map(|b| if b == 0 { lo } else { hi }))
+//!     .collect();
+//! let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+//! let faces: Vec<[u32; 3]> = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
+//! let report = check(&tet, &TriMesh::new(corners, faces), &CheckOptions::default().with_margin(0.1));
+//! assert!(report.valid, "{:?}", report.failures);
+//! assert_eq!(report.cage.genus, vec![Some(0)]);
+//! ```
+//!
+//! Deforming a mesh through its cage with mean value coordinates (feature `coords`): weights
+//! once, then any deformed copy of the cage moves the points.
+//!
+//! ```
+//! # #[cfg(feature = "coords")] {
+//! use cagegen::coords::{mean_value_weights, CoordsOptions};
+//! use cagegen::{cage, CageOptions, TriMesh};
+//! let mesh = TriMesh::new(
+//!     vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+//!     vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+//! );
+//! let c = cage(&mesh, &CageOptions::default().with_resolution(8)).unwrap();
+//! let w = mean_value_weights(&c.mesh, &mesh.positions, &CoordsOptions::DEFAULT).unwrap();
+//! // Moving the cage by a translation moves every point by it.
+//! let moved: Vec<[f64; 3]> = c.mesh.positions.iter().map(|p| [p[0] + 2.0, p[1], p[2]]).collect();
+//! let out = w.apply(&moved).unwrap();
+//! for (p, q) in mesh.positions.iter().zip(&out) {
+//!     assert!((q[0] - p[0] - 2.0).abs() < 1e-9 && (q[1] - p[1]).abs() < 1e-9);
+//! }
+//! # }
+//! ```
+//!
+//! Fitting a Loop subdivision surface to the mesh, starting from its cage (feature `fit`):
+//!
+//! ```
+//! # #[cfg(feature = "fit")] {
+//! use cagegen::subdiv::{fit, ControlMesh, FitOptions};
+//! use cagegen::{cage, CageOptions, TriMesh};
+//! let mesh = TriMesh::new(
+//!     vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+//!     vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+//! );
+//! let c = cage(&mesh, &CageOptions::default().with_resolution(6).with_target_vertices(30)).unwrap();
+//! let control = ControlMesh::Triangles { positions: c.mesh.positions.clone(), triangles: c.mesh.triangles.clone() };
+//! let result = fit(&mesh, &control, &FitOptions::default()).unwrap();
+//! let last = result.iterations.last().unwrap();
+//! assert!(last.max_error < result.iterations[0].max_error);
+//! # }
+//! ```
+//!
 //! The layers, each using only those above it in this list:
 //! - the geometry kernel (private): boxes and a bounding volume hierarchy, exact predicates,
 //!   closest points and distances, planes, solid angles and winding numbers;
