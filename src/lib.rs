@@ -84,7 +84,7 @@
 //! - the pipeline stages, public one by one in [`stages`]: frame (PCA box), voxel
 //!   (voxelization and tri-value field), extract (outer voxel faces), repair (non-manifold
 //!   edges and vertices), smooth (constrained curvature flow) and simplify (exact-count edge
-//!   collapses); and [`check`], the exact validity checker every cage passes;
+//!   collapses); and [`check()`], the exact validity checker every cage passes;
 //! - the pipeline: [`cage`] and [`cages`] with [`CageOptions`];
 //! - the applications: [`io`] (mesh files), [`coords`] (mean value and Green coordinates),
 //!   [`subdiv`] (subdivision fitting), [`render`] (pictures).
