@@ -9,14 +9,15 @@
 //! the points, with formulas arranged to stay accurate for points arbitrarily close to the cage
 //! (see [`mean_value_weights`] and [`green_weights`] for where they differ from the papers'
 //! pseudocode). Inside/outside is decided by the generalized winding number (the sum of the
-//! faces' signed solid angles over 4π). Weights can be saved to and loaded from a small binary
-//! file (format in [`MeanValueWeights::save`]).
+//! faces' signed solid angles over 4π). Weights can be saved to and loaded from numpy `.npy`
+//! files, one `(points, columns)` array of little-endian f64 that `numpy.load` reads (layout in
+//! [`MeanValueWeights::save`] and [`GreenWeights::save`]).
 
 #![warn(missing_docs)]
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
+use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use glam::DVec3;
@@ -86,23 +87,6 @@ pub enum WeightsKind {
     MeanValue,
     /// Green coordinates.
     Green,
-}
-
-impl WeightsKind {
-    fn code(self) -> u32 {
-        match self {
-            WeightsKind::MeanValue => 1,
-            WeightsKind::Green => 2,
-        }
-    }
-
-    fn from_code(code: u32) -> Option<WeightsKind> {
-        match code {
-            1 => Some(WeightsKind::MeanValue),
-            2 => Some(WeightsKind::Green),
-            _ => None,
-        }
-    }
 }
 
 impl std::fmt::Display for WeightsKind {
@@ -245,14 +229,6 @@ pub enum CoordsError {
         /// The face.
         face: usize,
     },
-    /// The rest cage stored in a weights file differs from the given cage.
-    #[error(
-        "the rest cage stored in the weights file differs from the given cage at vertex {vertex}"
-    )]
-    RestCageMismatch {
-        /// First vertex whose position differs (bit for bit).
-        vertex: usize,
-    },
     /// Reading or writing a file failed.
     #[error("I/O error on {}: {message}", path.display())]
     Io {
@@ -263,7 +239,9 @@ pub enum CoordsError {
         /// The system's message.
         message: String,
     },
-    /// A file is not a valid weights file (bad magic, truncated, absurd counts, bad checksum...).
+    /// A file is not a valid weights file: not an `.npy` file, not a 2-D little-endian f64
+    /// array in C order, truncated or with extra bytes, a NaN or infinite weight, or rows of
+    /// vertex weights that do not sum to one.
     #[error("{} is not a valid cage weights file: {reason}", path.display())]
     CorruptFile {
         /// The file.
@@ -271,15 +249,36 @@ pub enum CoordsError {
         /// What is wrong.
         reason: &'static str,
     },
-    /// A weights file has a format version this build cannot read.
-    #[error("{} has weights file version {version}; this build reads version {FILE_VERSION}", path.display())]
+    /// A weights file has an `.npy` format version this build cannot read.
+    #[error("{} has .npy format version {version}; this build reads versions 1, 2 and 3", path.display())]
     UnsupportedVersion {
         /// The file.
         path: PathBuf,
-        /// Version found.
+        /// Major version found.
         version: u32,
     },
-    /// A weights file holds the other kind of coordinates.
+    /// A weights file's number of columns fits neither kind of coordinates of the given cage:
+    /// it was computed for another cage.
+    #[error(
+        "{} holds {found} weights per point, but {kind} coordinates of the given cage \
+         ({vertices} vertices, {faces} faces) have {expected}: the weights belong to another cage",
+        path.display()
+    )]
+    ShapeMismatch {
+        /// The file.
+        path: PathBuf,
+        /// Kind asked for.
+        kind: WeightsKind,
+        /// Columns in the file.
+        found: usize,
+        /// Columns the given cage needs.
+        expected: usize,
+        /// Vertices of the given cage.
+        vertices: usize,
+        /// Faces of the given cage.
+        faces: usize,
+    },
+    /// A weights file holds the other kind of coordinates (told by its number of columns).
     #[error("{} holds {found} coordinates, not {expected} coordinates", path.display())]
     WrongKind {
         /// The file.
@@ -871,41 +870,50 @@ impl MeanValueWeights {
             .collect())
     }
 
-    /// Writes the weights to `path` (see the format below) through a temporary file in the same
-    /// folder, renamed over `path` once complete, so a reader never sees half a file.
+    /// Writes the weights to `path` as a numpy `.npy` file (format version 1.0): one array of
+    /// shape `(n_points, n_vertices)`, dtype `'<f8'` (little-endian f64), C order, so that
+    /// `numpy.load(path)[p, i]` is the weight of cage vertex `i` for point `p`. The file holds
+    /// the weights only, not the cage. It is written through [`crate::io::write_atomic`]: a
+    /// reader sees the old file or the whole new one.
     ///
-    /// Format, all little-endian, every field 8-byte aligned:
-    /// - bytes 0..8: magic `b"CGCOORDS"`; 8..12: format version (u32, currently 1);
-    ///   12..16: kind (u32: 1 mean value, 2 Green);
-    /// - 16..24, 24..32, 32..40: point, cage vertex and cage face counts (u64);
-    /// - the rest cage: `3 * n_vertices` f64 positions, `3 * n_faces` u32 indices, then 4 zero
-    ///   bytes if `n_faces` is odd;
-    /// - the vertex weights, `n_points * n_vertices` f64, row-major (a point's row together);
-    /// - for Green coordinates, the face weights `psi`, `n_points * n_faces` f64, row-major;
-    /// - a u64 checksum of all bytes before it: FNV-1a over the little-endian 64-bit words.
+    /// ```
+    /// # use cagegen::coords::{mean_value_weights, CoordsOptions, MeanValueWeights};
+    /// # use cagegen::TriMesh;
+    /// let cage = TriMesh::new(
+    ///     vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., 0., 1.]],
+    ///     vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+    /// );
+    /// let w = mean_value_weights(&cage, &[[0.1, 0.2, 0.3]], &CoordsOptions::DEFAULT).unwrap();
+    /// let path = std::env::temp_dir().join(format!("cagegen-doc-{}.npy", std::process::id()));
+    /// w.save(&path).unwrap();
+    /// let bytes = std::fs::read(&path).unwrap();
+    /// assert!(bytes.starts_with(b"\x93NUMPY\x01\x00"));
+    /// assert_eq!(bytes.len(), 64 + 8 * 4); // the padded header, then 1 x 4 f64
+    /// assert_eq!(MeanValueWeights::load(&path, &cage).unwrap(), w);
+    /// std::fs::remove_file(&path).unwrap();
+    /// ```
     pub fn save(&self, path: &Path) -> Result<(), CoordsError> {
-        write_file(
-            path,
-            WeightsKind::MeanValue,
-            &self.rest,
-            self.n_points,
-            &[&self.weights],
-        )
+        let nv = self.rest.positions.len();
+        write_npy(path, self.n_points, &[(&self.weights, nv)])
     }
 
-    /// Reads weights written by [`MeanValueWeights::save`] and checks them against `cage`, the
-    /// cage they are to be used with: it must have the same counts and faces
-    /// ([`CoordsError::ConnectivityMismatch`]) and the same positions bit for bit
-    /// ([`CoordsError::RestCageMismatch`]), since weights of a moved rest cage are stale.
-    /// Never panics on a damaged file: truncation, a bad magic, absurd counts or a checksum
-    /// mismatch are [`CoordsError::CorruptFile`].
+    /// Reads weights from an `.npy` file written by [`MeanValueWeights::save`] (or by numpy:
+    /// a 2-D `'<f8'` C-order array, `.npy` format version 1, 2 or 3) for use with `cage`, which
+    /// becomes the rest cage. The array must have one column per cage vertex: a file of
+    /// `n_vertices + n_faces` columns is [`CoordsError::WrongKind`] (Green weights), any other
+    /// count [`CoordsError::ShapeMismatch`]. The file does not store the cage, so weights of a
+    /// cage with the same counts but moved vertices or other faces cannot be told apart:
+    /// recompute them when the cage changes. Never panics on a damaged file: a bad magic or
+    /// header, truncation, extra bytes, a NaN or infinite weight, or a row that does not sum to
+    /// one are [`CoordsError::CorruptFile`].
     pub fn load(path: &Path, cage: &TriMesh) -> Result<MeanValueWeights, CoordsError> {
-        let (rest, n_points, mut blocks) = read_file(path, WeightsKind::MeanValue, cage)?;
-        let weights = blocks.pop().unwrap_or_default();
+        let a = read_npy(path)?;
+        check_weights_shape(path, &a, WeightsKind::MeanValue, cage)?;
+        check_rows_sum_to_one(path, &a, cage.positions.len())?;
         Ok(MeanValueWeights {
-            n_points,
-            rest,
-            weights,
+            n_points: a.rows,
+            rest: cage.clone(),
+            weights: a.data,
         })
     }
 }
@@ -1285,27 +1293,34 @@ impl GreenWeights {
             .collect())
     }
 
-    /// Writes the weights to `path`; the format is that of [`MeanValueWeights::save`] with kind 2
-    /// and the `psi` block.
+    /// Writes the weights to `path` as one numpy `.npy` array of shape
+    /// `(n_points, n_vertices + n_faces)`, `'<f8'`, C order: row `p` is `phi_row(p)` followed by
+    /// `psi_row(p)`, so in numpy `phi = a[:, :n_vertices]` and `psi = a[:, n_vertices:]`. As
+    /// [`MeanValueWeights::save`] otherwise.
     pub fn save(&self, path: &Path) -> Result<(), CoordsError> {
-        write_file(
-            path,
-            WeightsKind::Green,
-            &self.rest,
-            self.n_points,
-            &[&self.phi, &self.psi],
-        )
+        let (nv, nf) = (self.n_vertices(), self.n_faces());
+        write_npy(path, self.n_points, &[(&self.phi, nv), (&self.psi, nf)])
     }
 
-    /// Reads weights written by [`GreenWeights::save`], with the checks of
-    /// [`MeanValueWeights::load`].
+    /// Reads weights written by [`GreenWeights::save`] for use with `cage`, splitting each row
+    /// after the cage's vertex count; the checks are those of [`MeanValueWeights::load`], with
+    /// `n_vertices + n_faces` columns expected (`n_vertices` columns is
+    /// [`CoordsError::WrongKind`]: mean value weights).
     pub fn load(path: &Path, cage: &TriMesh) -> Result<GreenWeights, CoordsError> {
-        let (rest, n_points, mut blocks) = read_file(path, WeightsKind::Green, cage)?;
-        let psi = blocks.pop().unwrap_or_default();
-        let phi = blocks.pop().unwrap_or_default();
+        let a = read_npy(path)?;
+        check_weights_shape(path, &a, WeightsKind::Green, cage)?;
+        let nv = cage.positions.len();
+        check_rows_sum_to_one(path, &a, nv)?;
+        let nf = a.cols - nv;
+        let mut phi = Vec::with_capacity(a.rows * nv);
+        let mut psi = Vec::with_capacity(a.rows * nf);
+        for row in a.data.chunks_exact(a.cols) {
+            phi.extend_from_slice(&row[..nv]);
+            psi.extend_from_slice(&row[nv..]);
+        }
         Ok(GreenWeights {
-            n_points,
-            rest,
+            n_points: a.rows,
+            rest: cage.clone(),
             phi,
             psi,
         })
@@ -1313,33 +1328,19 @@ impl GreenWeights {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Weights files.
+// Weights files: numpy's .npy format, version 1.0 ("NEP 1", numpy/lib/format.py): the bytes
+// `\x93NUMPY`, the version (1, 0), the header length (u16, little-endian), then the header, a
+// Python dict literal `{'descr': '<f8', 'fortran_order': False, 'shape': (rows, cols), }` padded
+// with spaces and ended by a newline so that the data starts at a multiple of 64 bytes, then the
+// data: little-endian f64, C order (a row after the other).
 
-const MAGIC: [u8; 8] = *b"CGCOORDS";
-const FILE_VERSION: u32 = 1;
-const HEADER_LEN: u64 = 40;
-
-/// FNV-1a over little-endian 64-bit words.
-struct Checksum(u64);
-
-impl Checksum {
-    fn new() -> Checksum {
-        Checksum(0xcbf2_9ce4_8422_2325)
-    }
-
-    fn word(&mut self, w: u64) {
-        self.0 = (self.0 ^ w).wrapping_mul(0x0000_0100_0000_01b3);
-    }
-
-    /// `bytes.len()` must be a multiple of 8.
-    fn bytes(&mut self, bytes: &[u8]) {
-        for chunk in bytes.chunks_exact(8) {
-            let mut w = [0u8; 8];
-            w.copy_from_slice(chunk);
-            self.word(u64::from_le_bytes(w));
-        }
-    }
-}
+const NPY_MAGIC: [u8; 6] = *b"\x93NUMPY";
+/// The data starts at a multiple of this, as numpy writes it.
+const NPY_ALIGN: usize = 64;
+/// Longest header read (numpy itself refuses more than 10000 bytes by default).
+const NPY_MAX_HEADER: u64 = 1 << 16;
+/// f64 values converted per read.
+const NPY_CHUNK: usize = 1 << 13;
 
 fn io_error(path: &Path, e: std::io::Error) -> CoordsError {
     CoordsError::Io {
@@ -1349,164 +1350,72 @@ fn io_error(path: &Path, e: std::io::Error) -> CoordsError {
     }
 }
 
-/// Byte length of a file with these counts, or `None` if it overflows.
-fn file_len(kind: WeightsKind, n_points: u64, nv: u64, nf: u64) -> Option<u64> {
-    let cage = nv
-        .checked_mul(24)?
-        .checked_add(nf.checked_mul(12)?)?
-        .checked_add((nf % 2) * 4)?;
-    let cols = match kind {
-        WeightsKind::MeanValue => nv,
-        WeightsKind::Green => nv.checked_add(nf)?,
-    };
-    let data = n_points.checked_mul(cols)?.checked_mul(8)?;
-    HEADER_LEN
-        .checked_add(cage)?
-        .checked_add(data)?
-        .checked_add(8)
+/// The preamble and padded header of an `(rows, cols)` little-endian f64 array in C order.
+fn npy_header(rows: usize, cols: usize) -> Vec<u8> {
+    let dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({rows}, {cols}), }}");
+    let unpadded = NPY_MAGIC.len() + 4 + dict.len() + 1;
+    let pad = (NPY_ALIGN - unpadded % NPY_ALIGN) % NPY_ALIGN;
+    let header_len = (dict.len() + pad + 1) as u16;
+    let mut out = Vec::with_capacity(unpadded + pad);
+    out.extend_from_slice(&NPY_MAGIC);
+    out.extend_from_slice(&[1, 0]);
+    out.extend_from_slice(&header_len.to_le_bytes());
+    out.extend_from_slice(dict.as_bytes());
+    out.resize(out.len() + pad, b' ');
+    out.push(b'\n');
+    out
 }
 
-/// Buffered writer that checksums what it writes.
-struct SumWriter<W: Write> {
-    out: W,
-    sum: Checksum,
-    buf: Vec<u8>,
-}
-
-impl<W: Write> SumWriter<W> {
-    fn put(&mut self, bytes: &[u8]) -> std::io::Result<()> {
-        self.buf.extend_from_slice(bytes);
-        if self.buf.len() >= 1 << 16 {
-            self.flush_buf()?;
+/// Writes an `n_points x sum(widths)` array whose row `p` is row `p` of each block in turn
+/// (`blocks[k]` is row-major with `widths[k]` columns), through [`crate::io::write_atomic`].
+fn write_npy(path: &Path, n_points: usize, blocks: &[(&[f64], usize)]) -> Result<(), CoordsError> {
+    let cols = blocks.iter().map(|b| b.1).sum();
+    crate::io::write_atomic(path, |w| {
+        w.write_all(&npy_header(n_points, cols))?;
+        let mut row = Vec::with_capacity(8 * cols);
+        for p in 0..n_points {
+            row.clear();
+            for &(block, width) in blocks {
+                for x in &block[p * width..(p + 1) * width] {
+                    row.extend_from_slice(&x.to_le_bytes());
+                }
+            }
+            w.write_all(&row)?;
         }
         Ok(())
-    }
-
-    fn flush_buf(&mut self) -> std::io::Result<()> {
-        // Every field is 8-byte aligned, so the buffer always holds whole words here.
-        self.sum.bytes(&self.buf);
-        self.out.write_all(&self.buf)?;
-        self.buf.clear();
-        Ok(())
-    }
-}
-
-fn write_file(
-    path: &Path,
-    kind: WeightsKind,
-    rest: &TriMesh,
-    n_points: usize,
-    blocks: &[&[f64]],
-) -> Result<(), CoordsError> {
-    let file_name = path.file_name().ok_or_else(|| CoordsError::Io {
-        path: path.to_path_buf(),
-        kind: std::io::ErrorKind::InvalidInput,
-        message: "the path has no file name".to_string(),
-    })?;
-    // Unique per process and call, so concurrent saves to one path do not share a temporary.
-    static SAVES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let serial = SAVES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let mut tmp_name = file_name.to_os_string();
-    tmp_name.push(format!(".tmp{}-{serial}", std::process::id()));
-    let tmp = path.with_file_name(tmp_name);
-    let result = (|| -> std::io::Result<()> {
-        let file = File::create(&tmp)?;
-        let mut w = SumWriter {
-            out: BufWriter::new(file),
-            sum: Checksum::new(),
-            buf: Vec::with_capacity(1 << 17),
+    })
+    .map_err(|e| {
+        let kind = match e.kind {
+            crate::io::IoErrorKind::Write(k) => k,
+            _ => std::io::ErrorKind::Other,
         };
-        w.put(&MAGIC)?;
-        w.put(&FILE_VERSION.to_le_bytes())?;
-        w.put(&kind.code().to_le_bytes())?;
-        w.put(&(n_points as u64).to_le_bytes())?;
-        w.put(&(rest.positions.len() as u64).to_le_bytes())?;
-        w.put(&(rest.triangles.len() as u64).to_le_bytes())?;
-        for p in &rest.positions {
-            for c in p {
-                w.put(&c.to_le_bytes())?;
-            }
+        CoordsError::Io {
+            path: path.to_path_buf(),
+            kind,
+            message: e.kind.to_string(),
         }
-        for t in &rest.triangles {
-            for i in t {
-                w.put(&i.to_le_bytes())?;
-            }
-        }
-        if rest.triangles.len() % 2 == 1 {
-            w.put(&[0u8; 4])?;
-        }
-        for block in blocks {
-            for x in block.iter() {
-                w.put(&x.to_le_bytes())?;
-            }
-        }
-        w.flush_buf()?;
-        let sum = w.sum.0;
-        w.out.write_all(&sum.to_le_bytes())?;
-        let file = w.out.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        Ok(())
-    })();
-    if let Err(e) = result {
-        // Best effort: the temporary file is useless now.
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_error(path, e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io_error(path, e)
     })
 }
 
-/// Reader that checksums what it reads.
-struct SumReader<R: Read> {
-    inp: R,
-    sum: Checksum,
+/// A 2-D little-endian f64 array read from an `.npy` file.
+struct NpyArray {
+    rows: usize,
+    cols: usize,
+    /// Row-major.
+    data: Vec<f64>,
 }
 
-impl<R: Read> SumReader<R> {
-    /// Reads exactly `buf.len()` bytes (a multiple of 8) into `buf` and checksums them.
-    fn take(&mut self, buf: &mut [u8]) -> std::io::Result<()> {
-        self.inp.read_exact(buf)?;
-        self.sum.bytes(buf);
-        Ok(())
-    }
-
-    fn f64s(&mut self, count: usize, out: &mut Vec<f64>) -> std::io::Result<()> {
-        let mut buf = vec![0u8; 1 << 16];
-        let mut left = count;
-        while left > 0 {
-            let n = left.min(buf.len() / 8);
-            let bytes = &mut buf[..n * 8];
-            self.take(bytes)?;
-            out.extend(bytes.chunks_exact(8).map(|c| {
-                let mut w = [0u8; 8];
-                w.copy_from_slice(c);
-                f64::from_le_bytes(w)
-            }));
-            left -= n;
-        }
-        Ok(())
-    }
-}
-
-fn read_file(
-    path: &Path,
-    kind: WeightsKind,
-    cage: &TriMesh,
-) -> Result<(TriMesh, usize, Vec<Vec<f64>>), CoordsError> {
+/// Reads an `.npy` file of a 2-D `'<f8'` C-order array (format version 1, 2 or 3). The header's
+/// shape is checked against the file length before anything is allocated for the data.
+fn read_npy(path: &Path) -> Result<NpyArray, CoordsError> {
     let corrupt = |reason: &'static str| CoordsError::CorruptFile {
         path: path.to_path_buf(),
         reason,
     };
     let file = File::open(path).map_err(|e| io_error(path, e))?;
-    let actual_len = file.metadata().map_err(|e| io_error(path, e))?.len();
-    let mut r = SumReader {
-        inp: BufReader::with_capacity(1 << 16, file),
-        sum: Checksum::new(),
-    };
-    // A short read anywhere means the file is truncated (its length was checked, so only a file
-    // changing under us gets there), other read errors are I/O errors.
+    let file_len = file.metadata().map_err(|e| io_error(path, e))?.len();
+    let mut r = BufReader::with_capacity(1 << 16, file);
+    // The length was checked, so a short read means the file changed under us.
     let read_err = |e: std::io::Error| {
         if e.kind() == std::io::ErrorKind::UnexpectedEof {
             corrupt("the file is truncated")
@@ -1514,112 +1423,316 @@ fn read_file(
             io_error(path, e)
         }
     };
-    if actual_len < HEADER_LEN + 8 {
-        return Err(corrupt("the file is too short for a header"));
+    let (data_start, header) = read_npy_header(path, &mut r, file_len).map_err(|e| match e {
+        NpyHeaderError::Io(e) => read_err(e),
+        NpyHeaderError::Coords(e) => e,
+    })?;
+    let (rows, cols) = parse_npy_header(&header).map_err(corrupt)?;
+    let need = rows
+        .checked_mul(cols)
+        .and_then(|n| n.checked_mul(8))
+        .and_then(|n| n.checked_add(data_start));
+    match need {
+        None => return Err(corrupt("the shape is absurdly large")),
+        Some(n) if n > file_len => {
+            return Err(corrupt(
+                "the file is shorter than its shape needs (truncated)",
+            ))
+        }
+        Some(n) if n < file_len => {
+            return Err(corrupt(
+                "the file has bytes after the array its header describes (damaged)",
+            ))
+        }
+        Some(_) => {}
     }
-    let mut header = [0u8; HEADER_LEN as usize];
-    r.take(&mut header).map_err(read_err)?;
-    if header[0..8] != MAGIC {
-        return Err(corrupt("bad magic (not a cagegen weights file)"));
+    let (rows, cols) = (rows as usize, cols as usize);
+    let mut data = Vec::with_capacity(rows * cols);
+    read_f64s(&mut r, rows * cols, &mut data).map_err(read_err)?;
+    if data.iter().any(|x| !x.is_finite()) {
+        return Err(corrupt("a weight is NaN or infinite (damaged)"));
     }
-    let u32_at =
-        |o: usize| u32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
-    let u64_at = |o: usize| {
-        let mut w = [0u8; 8];
-        w.copy_from_slice(&header[o..o + 8]);
-        u64::from_le_bytes(w)
-    };
-    let version = u32_at(8);
-    if version != FILE_VERSION {
-        return Err(CoordsError::UnsupportedVersion {
+    Ok(NpyArray { rows, cols, data })
+}
+
+enum NpyHeaderError {
+    Io(std::io::Error),
+    Coords(CoordsError),
+}
+
+impl From<std::io::Error> for NpyHeaderError {
+    fn from(e: std::io::Error) -> Self {
+        NpyHeaderError::Io(e)
+    }
+}
+
+/// The magic, version and header text; returns the offset of the data and the header.
+fn read_npy_header(
+    path: &Path,
+    r: &mut impl Read,
+    file_len: u64,
+) -> Result<(u64, String), NpyHeaderError> {
+    let corrupt = |reason: &'static str| {
+        NpyHeaderError::Coords(CoordsError::CorruptFile {
             path: path.to_path_buf(),
-            version,
-        });
+            reason,
+        })
+    };
+    if file_len < 10 {
+        return Err(corrupt("the file is too short for an .npy header"));
     }
-    let found =
-        WeightsKind::from_code(u32_at(12)).ok_or_else(|| corrupt("unknown coordinates kind"))?;
-    if found != kind {
+    let mut pre = [0u8; 8];
+    r.read_exact(&mut pre)?;
+    if pre[..6] != NPY_MAGIC {
+        return Err(corrupt("bad magic (not a numpy .npy file)"));
+    }
+    if pre[7] != 0 {
+        return Err(corrupt(
+            "unknown .npy format version (the minor version is not 0)",
+        ));
+    }
+    let (header_len, pre_len) = match pre[6] {
+        1 => {
+            let mut b = [0u8; 2];
+            r.read_exact(&mut b)?;
+            (u64::from(u16::from_le_bytes(b)), 10)
+        }
+        2 | 3 => {
+            let mut b = [0u8; 4];
+            r.read_exact(&mut b)?;
+            (u64::from(u32::from_le_bytes(b)), 12)
+        }
+        version => {
+            return Err(NpyHeaderError::Coords(CoordsError::UnsupportedVersion {
+                path: path.to_path_buf(),
+                version: u32::from(version),
+            }))
+        }
+    };
+    if header_len > NPY_MAX_HEADER || pre_len + header_len > file_len {
+        return Err(corrupt(
+            "the header length runs past the end of the file (truncated or damaged)",
+        ));
+    }
+    let mut header = vec![0u8; header_len as usize];
+    r.read_exact(&mut header)?;
+    let header = String::from_utf8(header).map_err(|_| corrupt("the header is not text"))?;
+    Ok((pre_len + header_len, header))
+}
+
+/// The shape of a header that describes a 2-D little-endian f64 array in C order.
+fn parse_npy_header(header: &str) -> Result<(u64, u64), &'static str> {
+    let mut p = HeaderParser {
+        s: header.as_bytes(),
+        i: 0,
+    };
+    let entries = p.dict().ok_or("the header is not a Python dict literal")?;
+    let get = |key: &str| entries.iter().find(|(k, _)| k == key).map(|(_, v)| v);
+    let keys_ok = entries.len() == 3
+        && ["descr", "fortran_order", "shape"]
+            .iter()
+            .all(|k| get(k).is_some());
+    if !keys_ok {
+        return Err("the header does not hold exactly 'descr', 'fortran_order' and 'shape'");
+    }
+    if !matches!(get("descr"), Some(HeaderValue::Str(d)) if d == "<f8") {
+        return Err("the array is not little-endian float64 ('<f8')");
+    }
+    match get("fortran_order") {
+        Some(HeaderValue::Bool(false)) => {}
+        Some(HeaderValue::Bool(true)) => return Err("the array is in Fortran order, not C order"),
+        _ => return Err("'fortran_order' is not True or False"),
+    }
+    match get("shape") {
+        Some(HeaderValue::Tuple(dims)) if dims.len() == 2 => Ok((dims[0], dims[1])),
+        Some(HeaderValue::Tuple(_)) => Err("the array is not 2-dimensional (points x weights)"),
+        _ => Err("'shape' is not a tuple of integers"),
+    }
+}
+
+/// A value of an .npy header: only what the format uses.
+enum HeaderValue {
+    Str(String),
+    Bool(bool),
+    Tuple(Vec<u64>),
+}
+
+/// Parser of the Python literal subset of .npy headers; `None` on anything else.
+struct HeaderParser<'a> {
+    s: &'a [u8],
+    i: usize,
+}
+
+impl HeaderParser<'_> {
+    fn skip_ws(&mut self) {
+        while self.s.get(self.i).is_some_and(u8::is_ascii_whitespace) {
+            self.i += 1;
+        }
+    }
+
+    /// Skips whitespace, then consumes `c` if it is next.
+    fn eat(&mut self, c: u8) -> bool {
+        self.skip_ws();
+        let hit = self.s.get(self.i) == Some(&c);
+        self.i += usize::from(hit);
+        hit
+    }
+
+    /// `{key: value, ...}` with an optional trailing comma, and nothing but whitespace after.
+    fn dict(&mut self) -> Option<Vec<(String, HeaderValue)>> {
+        let mut entries = Vec::new();
+        if !self.eat(b'{') {
+            return None;
+        }
+        while !self.eat(b'}') {
+            let key = self.string()?;
+            if !self.eat(b':') {
+                return None;
+            }
+            entries.push((key, self.value()?));
+            if !self.eat(b',') && !self.eat(b'}') {
+                return None;
+            } else if self.s[self.i - 1] == b'}' {
+                break;
+            }
+        }
+        self.skip_ws();
+        (self.i == self.s.len()).then_some(entries)
+    }
+
+    fn value(&mut self) -> Option<HeaderValue> {
+        self.skip_ws();
+        let rest = &self.s[self.i..];
+        for (word, v) in [(&b"True"[..], true), (&b"False"[..], false)] {
+            if rest.starts_with(word) {
+                self.i += word.len();
+                return Some(HeaderValue::Bool(v));
+            }
+        }
+        match rest.first()? {
+            b'(' => self.tuple().map(HeaderValue::Tuple),
+            _ => self.string().map(HeaderValue::Str),
+        }
+    }
+
+    /// A quoted string without escapes (the format's keys and type strings have none).
+    fn string(&mut self) -> Option<String> {
+        self.skip_ws();
+        let quote = *self.s.get(self.i).filter(|&&q| q == b'\'' || q == b'"')?;
+        let start = self.i + 1;
+        let len = self.s[start..]
+            .iter()
+            .position(|&c| c == quote || c == b'\\')?;
+        if self.s[start + len] != quote {
+            return None;
+        }
+        self.i = start + len + 1;
+        String::from_utf8(self.s[start..start + len].to_vec()).ok()
+    }
+
+    /// `(a, b, ...)` of non-negative integers: `()`, `(n,)` and a trailing comma included.
+    fn tuple(&mut self) -> Option<Vec<u64>> {
+        let mut dims = Vec::new();
+        if !self.eat(b'(') {
+            return None;
+        }
+        while !self.eat(b')') {
+            self.skip_ws();
+            let digits = self.s[self.i..]
+                .iter()
+                .take_while(|c| c.is_ascii_digit())
+                .count();
+            let text = std::str::from_utf8(&self.s[self.i..self.i + digits]).ok()?;
+            dims.push(text.parse().ok()?);
+            self.i += digits;
+            if !self.eat(b',') && !self.eat(b')') {
+                return None;
+            } else if self.s[self.i - 1] == b')' {
+                break;
+            }
+        }
+        Some(dims)
+    }
+}
+
+/// Reads `count` little-endian f64 into `out`.
+fn read_f64s(r: &mut impl Read, count: usize, out: &mut Vec<f64>) -> std::io::Result<()> {
+    let mut buf = vec![0u8; 8 * NPY_CHUNK.min(count)];
+    let mut left = count;
+    while left > 0 {
+        let n = left.min(NPY_CHUNK);
+        let bytes = &mut buf[..8 * n];
+        r.read_exact(bytes)?;
+        out.extend(
+            bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])),
+        );
+        left -= n;
+    }
+    Ok(())
+}
+
+/// Checks a loaded array against the cage it is to be used with (which must have faces, with
+/// indices in range, so that there is at least one column). `kind` decides the columns: the cage's vertices (mean value) or vertices then faces (Green).
+fn check_weights_shape(
+    path: &Path,
+    a: &NpyArray,
+    kind: WeightsKind,
+    cage: &TriMesh,
+) -> Result<(), CoordsError> {
+    let (nv, nf) = (cage.positions.len(), cage.triangles.len());
+    if nf == 0 {
+        return Err(CoordsError::EmptyCage);
+    }
+    for (face, t) in cage.triangles.iter().enumerate() {
+        if let Some(&vertex) = t.iter().find(|&&i| i as usize >= nv) {
+            return Err(CoordsError::IndexOutOfRange {
+                face,
+                vertex,
+                vertex_count: nv,
+            });
+        }
+    }
+    let (expected, other) = match kind {
+        WeightsKind::MeanValue => (nv, (nv + nf, WeightsKind::Green)),
+        WeightsKind::Green => (nv + nf, (nv, WeightsKind::MeanValue)),
+    };
+    if a.cols == expected {
+        return Ok(());
+    }
+    if a.cols == other.0 {
         return Err(CoordsError::WrongKind {
             path: path.to_path_buf(),
             expected: kind,
-            found,
+            found: other.1,
         });
     }
-    let (np, nv, nf) = (u64_at(16), u64_at(24), u64_at(32));
-    // The counts are checked against the file length before anything is allocated, so absurd
-    // counts cannot make us allocate absurd amounts.
-    let expected_len = file_len(kind, np, nv, nf).ok_or_else(|| corrupt("absurd counts"))?;
-    if expected_len != actual_len {
-        return Err(corrupt(
-            "the file length does not match its counts (truncated or damaged)",
-        ));
-    }
-    if nv < 3 || nf == 0 {
-        return Err(corrupt("the stored cage is empty"));
-    }
-    let (np, nv, nf) = (np as usize, nv as usize, nf as usize);
-    if nv != cage.positions.len() {
-        return Err(CoordsError::ConnectivityMismatch {
-            mismatch: Mismatch::VertexCount {
-                expected: nv,
-                found: cage.positions.len(),
-            },
+    Err(CoordsError::ShapeMismatch {
+        path: path.to_path_buf(),
+        kind,
+        found: a.cols,
+        expected,
+        vertices: nv,
+        faces: nf,
+    })
+}
+
+/// Rows of vertex weights (the first `nv` columns of each row) must sum to one; a damaged file
+/// rarely keeps that. The bound is relative to the row's absolute sum, so large weights of
+/// opposite sign (points outside the cage) pass.
+fn check_rows_sum_to_one(path: &Path, a: &NpyArray, nv: usize) -> Result<(), CoordsError> {
+    let bad = a.data.par_chunks(a.cols.max(1)).any(|row| {
+        let vertex = &row[..nv.min(row.len())];
+        let sum: f64 = vertex.iter().sum();
+        let scale: f64 = vertex.iter().map(|w| w.abs()).sum();
+        (sum - 1.0).abs() > 1e-6 * scale.max(1.0)
+    });
+    if bad {
+        return Err(CoordsError::CorruptFile {
+            path: path.to_path_buf(),
+            reason: "a row of vertex weights does not sum to 1 (damaged, or not cage weights)",
         });
     }
-    if nf != cage.triangles.len() {
-        return Err(CoordsError::ConnectivityMismatch {
-            mismatch: Mismatch::FaceCount {
-                expected: nf,
-                found: cage.triangles.len(),
-            },
-        });
-    }
-    let mut flat = Vec::with_capacity(3 * nv);
-    r.f64s(3 * nv, &mut flat).map_err(read_err)?;
-    let positions: Vec<[f64; 3]> = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let mut tri_bytes = vec![0u8; 12 * nf + (nf % 2) * 4];
-    r.take(&mut tri_bytes).map_err(read_err)?;
-    let triangles: Vec<[u32; 3]> = tri_bytes[..12 * nf]
-        .chunks_exact(12)
-        .map(|c| {
-            let g = |o: usize| u32::from_le_bytes([c[o], c[o + 1], c[o + 2], c[o + 3]]);
-            [g(0), g(4), g(8)]
-        })
-        .collect();
-    if triangles.iter().flatten().any(|&i| i as usize >= nv) {
-        return Err(corrupt(
-            "a stored face refers to a vertex that does not exist",
-        ));
-    }
-    let cols = [nv, nf];
-    let n_blocks = match kind {
-        WeightsKind::MeanValue => 1,
-        WeightsKind::Green => 2,
-    };
-    let mut blocks = Vec::with_capacity(n_blocks);
-    for &c in &cols[..n_blocks] {
-        let mut b = Vec::with_capacity(np * c);
-        r.f64s(np * c, &mut b).map_err(read_err)?;
-        blocks.push(b);
-    }
-    let computed = r.sum.0;
-    let mut tail = [0u8; 8];
-    r.inp.read_exact(&mut tail).map_err(read_err)?;
-    if u64::from_le_bytes(tail) != computed {
-        return Err(corrupt("checksum mismatch (the file is damaged)"));
-    }
-    let rest = TriMesh {
-        positions,
-        triangles,
-    };
-    check_same_connectivity(&rest, cage)?;
-    if let Some(vertex) = rest
-        .positions
-        .iter()
-        .zip(&cage.positions)
-        .position(|(a, b)| a.map(f64::to_bits) != b.map(f64::to_bits))
-    {
-        return Err(CoordsError::RestCageMismatch { vertex });
-    }
-    Ok((rest, np, blocks))
+    Ok(())
 }

@@ -34,10 +34,8 @@
 //! shading) and 4 per triangle; a 1.3M-triangle mesh renders at 1024x768 in about 0.1 s on two
 //! cores.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
@@ -347,7 +345,7 @@ pub enum RenderError {
     /// The file system refused (missing folder, permissions, full disk, ...).
     #[error("cannot write {path}: {source}")]
     Io {
-        /// File being written (the temporary file or the target).
+        /// The file being written.
         path: PathBuf,
         /// The underlying error.
         #[source]
@@ -399,10 +397,11 @@ impl Image {
         Some([p[0], p[1], p[2]])
     }
 
-    /// Writes the image as an 8-bit RGB PNG. The bytes go to a temporary file in the target's
-    /// folder, which is flushed to disk and then renamed over `path`, so `path` either keeps its
-    /// old content or gets the whole new picture; on any failure the temporary file is removed.
-    /// A missing folder is an error ([`RenderError::Io`]); no folder is created.
+    /// Writes the image as an 8-bit RGB PNG through [`crate::io::write_atomic`]: the bytes go to
+    /// a temporary file in the target's folder, which is flushed to disk and then renamed over
+    /// `path`, so `path` either keeps its old content or gets the whole new picture; on any
+    /// failure the temporary file is removed. A missing folder is an error
+    /// ([`RenderError::Io`]); no folder is created. Errors name `path`.
     pub fn save_png(&self, path: impl AsRef<Path>) -> Result<(), RenderError> {
         let path = path.as_ref();
         let expected = 3 * self.width as usize * self.height as usize;
@@ -413,58 +412,38 @@ impl Image {
                 len: self.data.len(),
             });
         }
-        let io_err = |p: &Path, source| RenderError::Io {
-            path: p.to_path_buf(),
-            source,
-        };
-        let name = path.file_name().ok_or_else(|| {
-            io_err(
-                path,
-                std::io::Error::new(std::io::ErrorKind::InvalidInput, "path has no file name"),
-            )
-        })?;
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        // Process id plus a counter keeps concurrent saves (threads or processes) apart.
-        static COUNTER: AtomicU64 = AtomicU64::new(0);
-        let tmp = dir.join(format!(
-            ".{}.{}-{}.tmp",
-            name.to_string_lossy(),
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let file = File::create_new(&tmp).map_err(|e| io_err(&tmp, e))?;
-        let result = self
-            .write_png(file, path, &tmp)
-            .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| io_err(path, e)));
-        if result.is_err() {
-            // Best effort: the temporary file is ours and useless now.
-            let _ = std::fs::remove_file(&tmp);
+        // The encoder's own error is kept aside: write_atomic carries I/O error kinds only.
+        let mut png_error = None;
+        let written = crate::io::write_atomic(path, |w| {
+            self.write_png(w).map_err(|e| {
+                let io = std::io::Error::other("PNG encoding failed");
+                png_error = Some(e);
+                io
+            })
+        });
+        match (written, png_error) {
+            (Ok(()), _) => Ok(()),
+            (Err(_), Some(source)) => Err(RenderError::Png {
+                path: path.to_path_buf(),
+                source,
+            }),
+            (Err(e), None) => Err(RenderError::Io {
+                path: path.to_path_buf(),
+                source: match e.kind {
+                    crate::io::IoErrorKind::Write(k) => k.into(),
+                    other => std::io::Error::other(other.to_string()),
+                },
+            }),
         }
-        result
     }
 
-    fn write_png(&self, file: File, path: &Path, tmp: &Path) -> Result<(), RenderError> {
-        let png_err = |source| RenderError::Png {
-            path: path.to_path_buf(),
-            source,
-        };
-        let mut out = BufWriter::new(file);
-        let mut encoder = png::Encoder::new(&mut out, self.width, self.height);
+    fn write_png(&self, w: &mut dyn Write) -> Result<(), png::EncodingError> {
+        let mut encoder = png::Encoder::new(w, self.width, self.height);
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(png_err)?;
-        writer.write_image_data(&self.data).map_err(png_err)?;
-        writer.finish().map_err(png_err)?;
-        let io_err = |source| RenderError::Io {
-            path: tmp.to_path_buf(),
-            source,
-        };
-        out.flush().map_err(io_err)?;
-        let file = out.into_inner().map_err(|e| io_err(e.into_error()))?;
-        file.sync_all().map_err(io_err)
+        let mut writer = encoder.write_header()?;
+        writer.write_image_data(&self.data)?;
+        writer.finish()
     }
 }
 

@@ -1130,38 +1130,82 @@ fn temp_path(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// The header text of an .npy file and the offset of its data, read by the spec (NEP 1):
+/// magic, version 1.0, u16 little-endian header length.
+fn npy_parts(bytes: &[u8]) -> (String, usize) {
+    assert_eq!(&bytes[..8], b"\x93NUMPY\x01\x00", "magic and version 1.0");
+    let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = String::from_utf8(bytes[10..10 + len].to_vec()).expect("ASCII header");
+    (header, 10 + len)
+}
+
+/// An .npy version 1.0 file with this header dict (padded as numpy pads it) and these f64.
+fn npy_file(dict: &str, data: &[f64]) -> Vec<u8> {
+    let pad = (64 - (10 + dict.len() + 1) % 64) % 64;
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&((dict.len() + pad + 1) as u16).to_le_bytes());
+    out.extend_from_slice(dict.as_bytes());
+    out.resize(out.len() + pad, b' ');
+    out.push(b'\n');
+    for x in data {
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+    out
+}
+
 #[test]
 fn files_round_trip_bit_exact() {
     let mut rng = Rng(31);
     let m = torus(10, 7, 1.0, 0.4);
+    let (nv, nf) = (m.positions.len(), m.triangles.len());
     let points = interior_points(&m, 17, 0.0, &mut rng);
     let opts = CoordsOptions::DEFAULT;
     let w = mean_value_weights(&m, &points, &opts).expect("mvc");
     let g = green_weights(&m, &points, &opts).expect("green");
-    let pw = temp_path("rt.mvc");
-    let pg = temp_path("rt.green");
+    let pw = temp_path("rt-mvc.npy");
+    let pg = temp_path("rt-green.npy");
     w.save(&pw).expect("save mvc");
     g.save(&pg).expect("save green");
     let w2 = MeanValueWeights::load(&pw, &m).expect("load mvc");
     let g2 = GreenWeights::load(&pg, &m).expect("load green");
-    assert!(w
-        .weights()
-        .iter()
-        .zip(w2.weights())
-        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(same_bits(w.weights(), w2.weights()));
     assert_eq!(w, w2);
-    assert!(g
-        .phi()
-        .iter()
-        .zip(g2.phi())
-        .all(|(a, b)| a.to_bits() == b.to_bits()));
-    assert!(g
-        .psi()
-        .iter()
-        .zip(g2.psi())
-        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(same_bits(g.phi(), g2.phi()));
+    assert!(same_bits(g.psi(), g2.psi()));
     assert_eq!(g, g2);
-    // Kinds are not interchangeable.
+
+    // The layout, read by the spec rather than by our reader: a dict header, the data at a
+    // multiple of 64, then row p = phi row p followed by psi row p, little-endian f64.
+    let bytes = std::fs::read(&pg).expect("read");
+    let (header, start) = npy_parts(&bytes);
+    assert_eq!(start % 64, 0, "data alignment");
+    assert!(header.ends_with('\n'));
+    assert_eq!(
+        header.trim_end(),
+        format!(
+            "{{'descr': '<f8', 'fortran_order': False, 'shape': (17, {}), }}",
+            nv + nf
+        )
+    );
+    assert_eq!(bytes.len(), start + 8 * 17 * (nv + nf));
+    let at = |p: usize, c: usize| {
+        let o = start + 8 * (p * (nv + nf) + c);
+        f64::from_le_bytes(bytes[o..o + 8].try_into().unwrap())
+    };
+    for p in [0, 9, 16] {
+        assert_eq!(at(p, 3).to_bits(), g.phi_row(p).unwrap()[3].to_bits());
+        assert_eq!(at(p, nv + 5).to_bits(), g.psi_row(p).unwrap()[5].to_bits());
+    }
+    let mvc_bytes = std::fs::read(&pw).expect("read");
+    let (header, start) = npy_parts(&mvc_bytes);
+    assert!(header.contains(&format!("'shape': (17, {nv})")), "{header}");
+    assert_eq!(mvc_bytes.len(), start + 8 * 17 * nv);
+
+    // Kinds are not interchangeable: the column count tells them apart.
     assert!(matches!(
         GreenWeights::load(&pw, &m).unwrap_err(),
         CoordsError::WrongKind {
@@ -1170,86 +1214,126 @@ fn files_round_trip_bit_exact() {
             ..
         }
     ));
+    assert!(matches!(
+        MeanValueWeights::load(&pg, &m).unwrap_err(),
+        CoordsError::WrongKind {
+            expected: WeightsKind::MeanValue,
+            found: WeightsKind::Green,
+            ..
+        }
+    ));
+    // Saving again replaces the file whole, leaving no temporary file.
+    w.save(&pw).expect("save again");
+    assert_eq!(std::fs::read(&pw).expect("read"), mvc_bytes);
+    let dir = pw.parent().unwrap();
+    let leftovers: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
     for p in [&pw, &pg] {
         let _ = std::fs::remove_file(p);
     }
 }
 
 #[test]
-fn loaded_file_must_match_the_cage() {
+fn loaded_file_must_fit_the_cage() {
     let mut rng = Rng(32);
     let m = icosphere(1);
     let points = interior_points(&m, 3, 0.0, &mut rng);
     let w = mean_value_weights(&m, &points, &CoordsOptions::DEFAULT).expect("mvc");
-    let p = temp_path("match.mvc");
+    let p = temp_path("match-mvc.npy");
     w.save(&p).expect("save");
     let other = icosphere(2);
+    let err = MeanValueWeights::load(&p, &other).unwrap_err();
+    assert_eq!(
+        err,
+        CoordsError::ShapeMismatch {
+            path: p.clone(),
+            kind: WeightsKind::MeanValue,
+            found: m.positions.len(),
+            expected: other.positions.len(),
+            vertices: other.positions.len(),
+            faces: other.triangles.len(),
+        }
+    );
+    let text = err.to_string();
+    assert!(
+        text.contains(&p.display().to_string()) && text.contains("another cage"),
+        "{text}"
+    );
     assert!(matches!(
-        MeanValueWeights::load(&p, &other).unwrap_err(),
-        CoordsError::ConnectivityMismatch {
-            mismatch: Mismatch::VertexCount { .. }
+        GreenWeights::load(&p, &other).unwrap_err(),
+        CoordsError::ShapeMismatch { .. }
+    ));
+    assert_eq!(
+        MeanValueWeights::load(&p, &TriMesh::new(m.positions.clone(), vec![])).unwrap_err(),
+        CoordsError::EmptyCage
+    );
+    let mut bad_index = m.clone();
+    bad_index.triangles[4][1] = 999;
+    assert!(matches!(
+        MeanValueWeights::load(&p, &bad_index).unwrap_err(),
+        CoordsError::IndexOutOfRange {
+            face: 4,
+            vertex: 999,
+            ..
         }
     ));
-    let mut moved = m.clone();
-    moved.positions[9][2] += 1e-9;
-    assert_eq!(
-        MeanValueWeights::load(&p, &moved).unwrap_err(),
-        CoordsError::RestCageMismatch { vertex: 9 }
-    );
-    let mut renumbered = m.clone();
-    renumbered.triangles[10].rotate_left(1);
-    assert_eq!(
-        MeanValueWeights::load(&p, &renumbered).unwrap_err(),
-        CoordsError::ConnectivityMismatch {
-            mismatch: Mismatch::Face { face: 10 }
-        }
-    );
-    let missing = temp_path("does-not-exist.mvc");
+    // The given cage becomes the rest cage.
+    let loaded = MeanValueWeights::load(&p, &m).expect("load");
+    assert_eq!(loaded.rest_cage(), &m);
+    assert_eq!(loaded.n_points(), 3);
+    let missing = temp_path("does-not-exist.npy");
     assert!(matches!(
         MeanValueWeights::load(&missing, &m).unwrap_err(),
         CoordsError::Io { .. }
     ));
-    let bad_dir = temp_path("no-such-dir").join("x.mvc");
-    assert!(matches!(
-        w.save(&bad_dir).unwrap_err(),
-        CoordsError::Io { .. }
-    ));
+    let bad_dir = temp_path("no-such-dir").join("x.npy");
+    let err = w.save(&bad_dir).unwrap_err();
+    assert!(
+        matches!(&err, CoordsError::Io { path, kind: std::io::ErrorKind::NotFound, .. } if *path == bad_dir),
+        "{err:?}"
+    );
     let _ = std::fs::remove_file(&p);
 }
 
 #[test]
-fn corrupted_files_are_errors_not_panics() {
+fn damaged_files_are_errors_not_panics() {
     let mut rng = Rng(33);
     let m = icosphere(0);
+    let (nv, nf) = (m.positions.len(), m.triangles.len());
     let points = interior_points(&m, 4, 0.0, &mut rng);
     let g = green_weights(&m, &points, &CoordsOptions::DEFAULT).expect("green");
-    let p = temp_path("good.green");
+    let p = temp_path("good-green.npy");
     g.save(&p).expect("save");
     let good = std::fs::read(&p).expect("read");
-    let q = temp_path("bad.green");
+    let (_, start) = npy_parts(&good);
+    let q = temp_path("bad-green.npy");
     let load = |bytes: &[u8]| {
         std::fs::write(&q, bytes).expect("write");
         GreenWeights::load(&q, &m)
     };
-    assert_eq!(load(&good).expect("intact file loads"), g);
-    // Every truncation.
-    for len in 0..good.len() {
-        let err = load(&good[..len]).unwrap_err();
+    let corrupt = |bytes: &[u8], what: &str| {
+        let err = load(bytes).unwrap_err();
         assert!(
-            matches!(err, CoordsError::CorruptFile { .. }),
-            "length {len}: {err:?}"
+            matches!(&err, CoordsError::CorruptFile { path, .. } if *path == q),
+            "{what}: {err:?}"
         );
+        assert!(err.to_string().contains(&q.display().to_string()), "{err}");
+    };
+    assert_eq!(load(&good).expect("intact file loads"), g);
+    // Every truncation, and extra bytes.
+    for len in 0..good.len() {
+        corrupt(&good[..len], &format!("length {len}"));
     }
-    // Extra bytes.
     let mut long = good.clone();
     long.extend_from_slice(&[0; 8]);
-    assert!(matches!(
-        load(&long).unwrap_err(),
-        CoordsError::CorruptFile { .. }
-    ));
-    // A flipped bit in every byte is caught (magic, version, kind, counts, cage, data, checksum),
-    // the bit cycling through the byte's eight positions.
-    for byte in 0..good.len() {
+    corrupt(&long, "8 extra bytes");
+    // A flipped bit in every byte of the preamble and header, the bit cycling through the
+    // byte's eight positions.
+    for byte in 0..start {
         let bit = byte % 8;
         let mut bad = good.clone();
         bad[byte] ^= 1 << bit;
@@ -1259,35 +1343,155 @@ fn corrupted_files_are_errors_not_panics() {
                 err,
                 CoordsError::CorruptFile { .. }
                     | CoordsError::UnsupportedVersion { .. }
+                    | CoordsError::ShapeMismatch { .. }
                     | CoordsError::WrongKind { .. }
-                    | CoordsError::ConnectivityMismatch { .. }
-                    | CoordsError::RestCageMismatch { .. }
             ),
             "byte {byte} bit {bit}: {err:?}"
         );
     }
-    // Absurd counts, with the length unchanged.
-    for offset in [16, 24, 32] {
-        let mut bad = good.clone();
-        bad[offset..offset + 8].copy_from_slice(&(u64::MAX / 3).to_le_bytes());
-        assert!(matches!(
-            load(&bad).unwrap_err(),
-            CoordsError::CorruptFile { .. }
-        ));
-    }
     let mut bad = good.clone();
-    bad[8..12].copy_from_slice(&7u32.to_le_bytes());
+    bad[6] = 7;
     assert!(matches!(
         load(&bad).unwrap_err(),
         CoordsError::UnsupportedVersion { version: 7, .. }
     ));
+    // Damaged weights: NaN anywhere; a vertex weight changed (its row no longer sums to one).
     let mut bad = good.clone();
-    bad[0] = b'X';
-    assert!(matches!(
-        load(&bad).unwrap_err(),
-        CoordsError::CorruptFile { .. }
-    ));
+    bad[start + 8 * (nv + 2)..start + 8 * (nv + 3)].copy_from_slice(&f64::NAN.to_le_bytes());
+    corrupt(&bad, "NaN psi");
+    let row = g.phi_row(1).unwrap();
+    let k = (0..nv).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
+    let o = start + 8 * ((nv + nf) + k);
+    let mut bad = good.clone();
+    bad[o..o + 8].copy_from_slice(&(-row[k]).to_le_bytes());
+    corrupt(&bad, "flipped sign of a vertex weight");
+    // Valid .npy files that are not weights of this kind and layout.
+    let data: Vec<f64> = (0..4 * (nv + nf))
+        .map(|k| g.phi_row(0).unwrap()[k % nv])
+        .collect();
+    let shape = format!("({}, {})", 4, nv + nf);
+    for (dict, what) in [
+        (
+            format!("{{'descr': '>f8', 'fortran_order': False, 'shape': {shape}, }}"),
+            "big endian",
+        ),
+        (
+            format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}"),
+            "f32",
+        ),
+        (
+            format!("{{'descr': '<f8', 'fortran_order': True, 'shape': {shape}, }}"),
+            "Fortran",
+        ),
+        (
+            format!(
+                "{{'descr': '<f8', 'fortran_order': False, 'shape': (2, 2, {}), }}",
+                nv + nf
+            ),
+            "3-D",
+        ),
+        (
+            format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, 'x': 1}}"),
+            "extra key",
+        ),
+        (
+            format!("{{'descr': '<f8', 'shape': {shape}, }}"),
+            "missing key",
+        ),
+        (
+            format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, "),
+            "unclosed",
+        ),
+        ("CGCOORDS".to_string(), "not a dict"),
+    ] {
+        corrupt(&npy_file(&dict, &data), what);
+    }
+    let mut old = b"CGCOORDS".to_vec();
+    old.extend_from_slice(&[0; 64]);
+    corrupt(&old, "the old cagegen format");
+    // A header written another way (double quotes, no trailing comma) loads too.
+    let rows: Vec<f64> = (0..4)
+        .flat_map(|p| {
+            let mut r = g.phi_row(p).unwrap().to_vec();
+            r.extend_from_slice(g.psi_row(p).unwrap());
+            r
+        })
+        .collect();
+    let dict = format!(
+        "{{\"descr\": \"<f8\", \"fortran_order\": False, \"shape\": (4, {})}}",
+        nv + nf
+    );
+    assert_eq!(load(&npy_file(&dict, &rows)).expect("hand-made file"), g);
     for f in [&p, &q] {
         let _ = std::fs::remove_file(f);
+    }
+}
+
+/// The Python interpreter for the numpy test: `CAGEGEN_PYTHON`, else `python3`.
+fn python() -> String {
+    std::env::var("CAGEGEN_PYTHON").unwrap_or_else(|_| "python3".to_string())
+}
+
+#[test]
+fn numpy_reads_and_writes_the_weights_files() {
+    let py = python();
+    let has_numpy = std::process::Command::new(&py)
+        .args(["-c", "import numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_numpy {
+        println!("skipped: {py} cannot import numpy (set CAGEGEN_PYTHON to one that can)");
+        return;
+    }
+    let mut rng = Rng(34);
+    let m = icosphere(1);
+    let (nv, nf) = (m.positions.len(), m.triangles.len());
+    let points = interior_points(&m, 5, 0.0, &mut rng);
+    let opts = CoordsOptions::DEFAULT;
+    let w = mean_value_weights(&m, &points, &opts).expect("mvc");
+    let g = green_weights(&m, &points, &opts).expect("green");
+    let pw = temp_path("np-mvc.npy");
+    let pg = temp_path("np-green.npy");
+    let from_numpy = temp_path("np-resaved.npy");
+    w.save(&pw).expect("save mvc");
+    g.save(&pg).expect("save green");
+    // numpy reads the shapes and values, and numpy.save of the same array gives the same bytes.
+    let script = format!(
+        "import numpy\n\
+         w = numpy.load({pw:?}); g = numpy.load({pg:?})\n\
+         print(w.shape, g.shape, w.dtype, g.dtype)\n\
+         print(repr(float(w[3, 7])), repr(float(g[4, {nv} + 2])))\n\
+         numpy.save({from_numpy:?}, g)\n",
+        pw = pw.to_str().unwrap(),
+        pg = pg.to_str().unwrap(),
+        from_numpy = from_numpy.to_str().unwrap(),
+    );
+    let o = std::process::Command::new(&py)
+        .args(["-c", &script])
+        .output()
+        .expect("python runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let mut lines = out.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        format!("(5, {nv}) (5, {}) float64 float64", nv + nf)
+    );
+    let values: Vec<f64> = lines
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .map(|t| t.parse().unwrap())
+        .collect();
+    assert_eq!(values[0].to_bits(), w.row(3).unwrap()[7].to_bits());
+    assert_eq!(values[1].to_bits(), g.psi_row(4).unwrap()[2].to_bits());
+    assert_eq!(
+        std::fs::read(&from_numpy).unwrap(),
+        std::fs::read(&pg).unwrap(),
+        "numpy.save writes the same bytes"
+    );
+    assert_eq!(GreenWeights::load(&from_numpy, &m).expect("load"), g);
+    for p in [&pw, &pg, &from_numpy] {
+        let _ = std::fs::remove_file(p);
     }
 }

@@ -10,10 +10,11 @@ mod common;
 use common::Rng;
 
 use cagegen::io::{
-    read_mesh, read_mesh_from_bytes, same_file, write_atomic, write_mesh, write_mesh_to,
-    write_mesh_with, Faces, Format, IoError, IoErrorKind, PlyEncoding, WriteOptions,
+    read_mesh, read_mesh_from_bytes, read_polygons, read_polygons_from_bytes, same_file,
+    write_atomic, write_mesh, write_mesh_to, write_mesh_with, Faces, Format, IoError, IoErrorKind,
+    PlyEncoding, WriteOptions,
 };
-use cagegen::mesh::TriMesh;
+use cagegen::mesh::{PolyMesh, TriMesh};
 
 // ---------------------------------------------------------------------------------------------
 // Helpers
@@ -186,6 +187,100 @@ fn round_trip_quads_read_back_as_their_fans() {
         assert_eq!(bits(&back.positions), bits(&positions), "{name}");
         assert_eq!(back.triangles, expected, "{name}");
     }
+}
+
+fn faces_of(mesh: &PolyMesh) -> Vec<Vec<u32>> {
+    mesh.faces().map(<[u32]>::to_vec).collect()
+}
+
+#[test]
+fn read_polygons_gives_back_the_quads_written() {
+    let dir = TempDir::new("polyq");
+    let mut rng = Rng(3);
+    let positions = nasty_positions(&mut rng, 30);
+    let quads: Vec<[u32; 4]> = (0..25)
+        .map(|_| [0; 4].map(|_: u32| rng.below(positions.len()) as u32))
+        .collect();
+    for (name, enc) in [
+        ("q.obj", PlyEncoding::Ascii),
+        ("q.off", PlyEncoding::Ascii),
+        ("a.ply", PlyEncoding::Ascii),
+        ("le.ply", PlyEncoding::BinaryLittleEndian),
+        ("be.ply", PlyEncoding::BinaryBigEndian),
+    ] {
+        let path = dir.0.join(name);
+        let options = WriteOptions::DEFAULT.with_ply_encoding(enc);
+        write_mesh_with(&path, &positions, Faces::Quads(&quads), &options).expect("write");
+        let poly = read_polygons(&path).expect("read polygons");
+        assert_eq!(bits(&poly.positions), bits(&positions), "{name}");
+        assert!(poly.is_all_quads(), "{name}");
+        assert_eq!(poly.quads().as_deref(), Some(&quads[..]), "{name}");
+        // read_mesh is the fan of the same polygons, bit for bit.
+        assert_eq!(
+            read_mesh(&path).expect("read"),
+            poly.to_triangles(),
+            "{name}"
+        );
+    }
+    // STL holds triangles only: two per quad, never quads.
+    let path = dir.0.join("q.stl");
+    let square = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+    ];
+    write_mesh(&path, &square, Faces::Quads(&[[0, 1, 2, 3]])).expect("write");
+    let poly = read_polygons(&path).expect("read stl");
+    assert!(poly.is_all_triangles() && !poly.is_all_quads());
+    assert_eq!(faces_of(&poly), vec![vec![0, 1, 2], vec![0, 2, 3]]);
+    assert_eq!(poly.quads(), None);
+}
+
+#[test]
+fn read_polygons_keeps_mixed_arities_in_every_text_format() {
+    let dir = TempDir::new("polym");
+    let obj = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 2 2\n\
+               f 1 2 3 4\nf 5/1 4/2 3/3\nf -5 -4 -3 -2 -1\n";
+    let off = "OFF\n5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 2 2\n\
+               4 0 1 2 3\n3 4 3 2\n5 0 1 2 3 4\n";
+    let expected = vec![vec![0, 1, 2, 3], vec![4, 3, 2], vec![0, 1, 2, 3, 4]];
+    for (name, text) in [("m.obj", obj), ("m.off", off)] {
+        let poly = read_polygons(&dir.file(name, text.as_bytes())).expect(name);
+        assert_eq!(faces_of(&poly), expected, "{name}");
+        assert_eq!(poly.max_arity(), 5);
+        assert!(!poly.is_all_quads() && !poly.is_all_triangles());
+        assert_eq!(poly.quads(), None);
+        let refs: Vec<&[u32]> = expected.iter().map(|f| &f[..]).collect();
+        assert_eq!(
+            read_text(&dir, name, text).expect(name).triangles,
+            fan_of(&refs)
+        );
+    }
+    let poly = read_polygons_from_bytes(PLY_ASCII.as_bytes(), Format::Ply).expect("ply");
+    assert_eq!(faces_of(&poly), vec![vec![0, 1, 2, 3], vec![4, 1, 0]]);
+    assert_eq!(poly.positions.len(), 5);
+}
+
+#[test]
+fn read_polygons_errors_name_the_file_as_read_mesh_does() {
+    let dir = TempDir::new("polye");
+    let path = dir.file("bad.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2 7\n");
+    let err = read_polygons(&path).expect_err("index out of range");
+    assert_eq!(err.path, path);
+    assert_eq!(
+        err.kind,
+        IoErrorKind::FaceIndexOutOfRange {
+            face: 0,
+            index: 7,
+            vertices: 3
+        }
+    );
+    assert!(err.to_string().contains("bad.off"), "{err}");
+    assert_eq!(read_mesh(&path).expect_err("same error"), err);
+    let memory = read_polygons_from_bytes(b"v 0 0 0\n", Format::Obj).expect_err("no faces");
+    assert_eq!(memory.kind, IoErrorKind::NoFaces { vertices: 1 });
+    assert_eq!(memory.path, PathBuf::from(cagegen::io::MEMORY_PATH));
 }
 
 #[test]

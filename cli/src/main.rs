@@ -66,7 +66,9 @@ struct DeformArgs {
     /// The deformed mesh (same vertex order and faces as the input).
     #[arg(short, long)]
     output: PathBuf,
-    /// Weights file: reused when it exists and matches the cage, written otherwise.
+    /// Weights file (numpy .npy: one row per mesh vertex, a column per cage vertex, for Green
+    /// then one per cage face): reused when it exists and its shape fits the mesh and the cage,
+    /// written otherwise. It does not store the cage: delete it when the cage changes.
     #[arg(long)]
     weights: Option<PathBuf>,
     /// Mean value coordinates only: accept mesh points outside the cage.
@@ -664,6 +666,7 @@ fn run_deform(a: &DeformArgs) -> Result<u8, Failure> {
                 None => coords::mean_value_weights(&cage, &mesh.positions, &opts)
                     .map_err(named(&a.cage))?,
             };
+            weights_fit_mesh(reuse, w.n_points(), &a.mesh, &mesh)?;
             if let (Some(f), None) = (&a.weights, reuse) {
                 w.save(f).map_err(named(f))?;
             }
@@ -677,6 +680,7 @@ fn run_deform(a: &DeformArgs) -> Result<u8, Failure> {
                     coords::green_weights(&cage, &mesh.positions, &opts).map_err(named(&a.cage))?
                 }
             };
+            weights_fit_mesh(reuse, w.n_points(), &a.mesh, &mesh)?;
             if let (Some(f), None) = (&a.weights, reuse) {
                 w.save(f).map_err(named(f))?;
             }
@@ -707,6 +711,25 @@ fn run_deform(a: &DeformArgs) -> Result<u8, Failure> {
     Ok(0)
 }
 
+/// Loaded weights must have a row per mesh vertex (the file stores no mesh to compare).
+fn weights_fit_mesh(
+    loaded: Option<&PathBuf>,
+    rows: usize,
+    mesh_path: &Path,
+    mesh: &TriMesh,
+) -> Result<(), Failure> {
+    match loaded {
+        Some(f) if rows != mesh.positions.len() => Err(bad_input(anyhow!(
+            "{}: holds weights for {rows} points, but {} has {} vertices; delete the file to \
+             recompute the weights",
+            f.display(),
+            mesh_path.display(),
+            mesh.positions.len()
+        ))),
+        _ => Ok(()),
+    }
+}
+
 fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
     use cagegen::subdiv::{self, ControlMesh, FitOptions, SubdivError};
     let inputs = [a.mesh.as_path(), a.cage.as_path()];
@@ -723,42 +746,15 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
         )));
     }
     let mesh = read(&a.mesh)?;
-    let cage = read(&a.cage)?;
-    // The readers split a quad (a, b, c, d) into (a, b, c), (a, c, d); the file's own face count
-    // tells a quad file from a triangle file that was split the same way.
-    fn face_records(path: &Path) -> Option<usize> {
-        use std::io::BufRead;
-        let file = std::io::BufReader::new(std::fs::File::open(path).ok()?);
-        let lines = file
-            .split(b'\n')
-            .map_while(Result::ok)
-            .map(|l| String::from_utf8_lossy(&l).trim().to_string());
-        match io::Format::from_path(path)? {
-            io::Format::Obj => Some(lines.filter(|l| l.starts_with("f ")).count()),
-            io::Format::Ply => lines
-                .take_while(|l| l != "end_header")
-                .find_map(|l| l.strip_prefix("element face ")?.trim().parse().ok()),
-            io::Format::Off => {
-                let mut content = lines.filter(|l| !l.is_empty() && !l.starts_with('#'));
-                let first = content.next()?;
-                let mut counts: Vec<String> =
-                    first.split_whitespace().skip(1).map(String::from).collect();
-                if counts.is_empty() {
-                    counts = content
-                        .next()?
-                        .split_whitespace()
-                        .map(String::from)
-                        .collect();
-                }
-                counts.get(1)?.parse().ok()
-            }
-            io::Format::Stl => None,
-        }
-    }
-    let quads = if a.scheme == "loop" || face_records(&a.cage) != Some(cage.triangles.len() / 2) {
-        None
-    } else {
-        ControlMesh::quads_from_split(&cage)
+    // The cage's faces as the file has them: a cage made only of quads is refined by
+    // Catmull-Clark (unless --scheme loop), any other by Loop on its triangles.
+    let cage = io::read_polygons(&a.cage).map_err(bad_input)?;
+    let quads = match cage.quads() {
+        Some(quads) if a.scheme != "loop" => Some(ControlMesh::Quads {
+            positions: cage.positions.clone(),
+            quads,
+        }),
+        _ => None,
     };
     let control = match (quads, a.scheme.as_str()) {
         (Some(q), _) => q,
@@ -768,10 +764,13 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
                 a.cage.display()
             )))
         }
-        (None, _) => ControlMesh::Triangles {
-            positions: cage.positions.clone(),
-            triangles: cage.triangles.clone(),
-        },
+        (None, _) => {
+            let cage = cage.into_triangles();
+            ControlMesh::Triangles {
+                positions: cage.positions,
+                triangles: cage.triangles,
+            }
+        }
     };
     let scheme = match control.scheme() {
         subdiv::Scheme::Loop => "loop",

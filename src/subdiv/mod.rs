@@ -268,29 +268,6 @@ pub struct LimitStencils {
 }
 
 impl ControlMesh {
-    /// The quad mesh that `mesh` is the split of, when its triangles come in consecutive pairs
-    /// `(a, b, c)`, `(a, c, d)`: how the pipeline splits its quads and how
-    /// [`crate::io::read_mesh`] triangulates a quad file. `None` when they do not. A triangle
-    /// mesh that happens to follow the pattern cannot be told apart; check the file's face count
-    /// when that matters.
-    pub fn quads_from_split(mesh: &TriMesh) -> Option<ControlMesh> {
-        if !mesh.triangles.len().is_multiple_of(2) {
-            return None;
-        }
-        let quads = mesh
-            .triangles
-            .chunks_exact(2)
-            .map(|p| {
-                let ([a, b, c], [a2, c2, d]) = (p[0], p[1]);
-                (a == a2 && c == c2).then_some([a, b, c, d])
-            })
-            .collect::<Option<Vec<_>>>()?;
-        Some(Self::Quads {
-            positions: mesh.positions.clone(),
-            quads,
-        })
-    }
-
     /// The control points.
     pub fn positions(&self) -> &[[f64; 3]] {
         match self {

@@ -5,6 +5,9 @@
 
 use serde::Serialize;
 
+mod poly;
+pub use poly::PolyMesh;
+
 /// A triangle mesh as flat arrays: `positions[i]` is vertex `i`, each triangle lists three vertex
 /// indices, counter-clockwise seen from outside for an outward-oriented closed mesh.
 #[derive(Clone, Debug, Default, PartialEq)]
