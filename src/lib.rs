@@ -124,7 +124,7 @@ pub mod subdiv;
 
 pub use check::{check, CheckOptions, CheckReport, Failure};
 pub use frame::FrameKind;
-pub use mesh::{facts, ComponentFacts, MeshFacts, MeshIndex, TriMesh};
+pub use mesh::{facts, ComponentFacts, MeshFacts, MeshIndex, PolyMesh, TriMesh};
 pub use pipeline::{
     cage, cages, validate_mesh, Cage, CageOptions, CageReport, ComponentTopology, Error, Progress,
     ProgressFn, Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_RESOLUTION, MAX_VOXELS,
