@@ -1,0 +1,408 @@
+"""The array API: shapes, dtypes, counts, validity, array-likes, defaults, errors."""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+import pytest
+
+import cagegen
+from conftest import icosphere, torus
+
+
+def assert_valid(v, f, c):
+    rep = cagegen.check(v, f, c.vertices, c.faces)
+    assert rep["valid"], rep["reasons"]
+    assert rep["enclosure"]["vertices_not_inside"] == 0
+    return rep
+
+
+def test_cage_shapes_dtypes_and_report(sphere):
+    v, f = sphere
+    c = cagegen.cage(v, f, resolution=8)
+    assert c.vertices.ndim == 2 and c.vertices.shape[1] == 3
+    assert c.vertices.dtype == np.float64
+    assert c.faces.ndim == 2 and c.faces.shape[1] == 3
+    assert np.issubdtype(c.faces.dtype, np.integer)
+    assert c.faces.min() >= 0 and c.faces.max() < len(c.vertices)
+    assert c.valid is True
+    assert c.quads is None
+    r = c.report
+    assert r["cage_vertices"] == len(c.vertices)
+    assert r["cage_faces"] == len(c.faces)
+    assert r["resolution"] == 8
+    assert r["valid"] == r["check"]["valid"] is True
+    assert r["input"]["vertices"] == len(v)
+    for stage in ("voxelize", "smooth", "check", "total"):
+        assert r["seconds"][stage] >= 0
+    # A closed sphere-like cage: Euler characteristic 2.
+    assert len(c.vertices) - len(c.faces) // 2 == 2
+    rep = assert_valid(v, f, c)
+    assert rep["cage"]["closed"] and rep["cage"]["outward"]
+
+
+@pytest.mark.parametrize("target", [40, 90])
+def test_target_vertices_exact(target):
+    v, f = torus(n=24, m=12)
+    c = cagegen.cage(v, f, target_vertices=target, homeomorphic=True)
+    assert len(c.vertices) == target
+    assert c.report["simplification"]["target_vertices"] == target
+    assert_valid(v, f, c)
+    # genus 1 kept: V - E + F = 0 with E = 3F/2.
+    assert len(c.vertices) - len(c.faces) // 2 == 0
+
+
+def test_target_faces_exact(sphere):
+    v, f = sphere
+    c = cagegen.cage(v, f, target_faces=80)
+    assert len(c.faces) == 80
+    assert_valid(v, f, c)
+
+
+def test_elk_default_cage_valid(elk):
+    v, f = elk
+    c = cagegen.cage(v, f)
+    assert c.valid
+    assert c.report["resolution"] == 16
+    assert_valid(v, f, c)
+
+
+def test_quads(sphere):
+    v, f = sphere
+    c = cagegen.cage(v, f, resolution=6, smooth_iterations=0, quads=True)
+    assert c.quads.shape == (len(c.faces) // 2, 4)
+    # Triangles 2k, 2k+1 are quad k split along its first diagonal.
+    q = c.quads
+    np.testing.assert_array_equal(c.faces[0::2], q[:, [0, 1, 2]])
+    np.testing.assert_array_equal(c.faces[1::2], q[:, [0, 2, 3]])
+
+
+def test_defaults_come_from_rust(sphere):
+    v, f = sphere
+    d = cagegen.default_options()
+    assert d == cagegen.DEFAULT_OPTIONS
+    assert isinstance(d["homeomorphic"], bool) and d["max_resolution"] >= 16
+    c = cagegen.cage(v, f, resolution=6)
+    opts = c.report["options"]
+    assert opts["homeomorphic"] == d["homeomorphic"]
+    assert opts["max_resolution"] == d["max_resolution"]
+    flipped = cagegen.cage(v, f, resolution=6, homeomorphic=not d["homeomorphic"])
+    assert flipped.report["options"]["homeomorphic"] == (not d["homeomorphic"])
+    assert cagegen.cage(v, f, resolution=6, margin=0.1).report["options"]["margin"] == 0.1
+
+
+def test_array_likes(sphere):
+    v, f = sphere
+    ref = cagegen.cage(v, f, resolution=6)
+    variants = [
+        (v.tolist(), f.tolist()),
+        (v, f.astype(np.int32)),
+        (np.asfortranarray(v), np.asfortranarray(f.astype(np.uint64))),
+        (v[::1], f.astype(np.float64)),  # whole-number float indices
+    ]
+    try:
+        import trimesh
+
+        tm = trimesh.Trimesh(v, f, process=False)
+        variants.append((tm.vertices, tm.faces))  # TrackedArray, int64
+    except ImportError:
+        pass
+    for vv, ff in variants:
+        c = cagegen.cage(vv, ff, resolution=6)
+        np.testing.assert_array_equal(c.vertices, ref.vertices)
+        np.testing.assert_array_equal(c.faces, ref.faces)
+    # float32 vertices are accepted (converted to float64)
+    c = cagegen.cage(v.astype(np.float32), f, resolution=6)
+    assert c.valid
+
+
+def _bad_meshes(v, f):
+    nan = v.copy()
+    nan[5, 1] = np.nan
+    inf = v.copy()
+    inf[0, 0] = np.inf
+    out = f.copy()
+    out[3, 2] = len(v)
+    neg = f.copy()
+    neg[0, 0] = -1
+    return {
+        "vertices 2 columns": (v[:, :2], f),
+        "vertices 1-d": (v.ravel(), f),
+        "faces 4 columns": (v, np.hstack([f, f[:, :1]])),
+        "faces 1-d": (v, f.ravel()),
+        "NaN": (nan, f),
+        "inf": (inf, f),
+        "index out of range": (v, out),
+        "negative index": (v, neg),
+        "fractional index": (v, f + 0.5),
+        "no faces": (v, np.zeros((0, 3), np.int64)),
+        "no vertices": (np.zeros((0, 3)), f),
+        "empty lists": ([], []),
+        "strings": (v.astype(str), f),
+        "ragged": ([[0, 0, 0], [1, 1]], f),
+        "all degenerate": (np.zeros((3, 3)), [[0, 1, 2]]),
+    }
+
+
+@pytest.mark.parametrize("case", list(_bad_meshes(*icosphere(1))))
+def test_bad_mesh_raises_mesh_error(case):
+    v, f = _bad_meshes(*icosphere(1))[case]
+    with pytest.raises(cagegen.MeshError) as e:
+        cagegen.cage(v, f, resolution=6)
+    assert isinstance(e.value, cagegen.CageError) and isinstance(e.value, ValueError)
+    assert not isinstance(e.value, cagegen.InternalError)
+    assert str(e.value)
+
+
+def test_bad_mesh_messages_name_the_problem(sphere):
+    v, f = sphere
+    bad = f.copy()
+    bad[7, 1] = 10**6
+    with pytest.raises(cagegen.MeshError, match=r"faces: face 7 .*1000000"):
+        cagegen.cage(v, bad)
+    nan = v.copy()
+    nan[9] = np.nan
+    with pytest.raises(cagegen.MeshError, match="vertices: vertex 9"):
+        cagegen.cage(nan, f)
+    with pytest.raises(cagegen.MeshError, match="cage_faces"):
+        cagegen.check(v, f, v, bad)
+
+
+@pytest.mark.parametrize(
+    "kwargs, keyword",
+    [
+        ({"margin": 0.5}, "margin"),
+        ({"margin": -1.0}, "margin"),
+        ({"margin": float("nan")}, "margin"),
+        ({"resolution": 0}, "resolution"),
+        ({"resolution": 5000}, "resolution"),
+        ({"resolution": 2.5}, "resolution"),
+        ({"resolution": "16"}, "resolution"),
+        ({"target_faces": 31}, "target_faces"),
+        ({"target_vertices": 3}, "target_vertices"),
+        ({"target_vertices": 50, "target_faces": 96}, "target_vertices"),
+        ({"sparse_factor": -0.5}, "sparse_factor"),
+        ({"frame": "world"}, "frame"),
+        ({"smooth_iterations": -1}, "smooth_iterations"),
+        ({"homeomorphic": "yes"}, "homeomorphic"),
+        ({"quads": True, "target_vertices": 50}, "quads"),
+    ],
+)
+def test_bad_option_names_keyword(sphere, kwargs, keyword):
+    v, f = sphere
+    with pytest.raises(cagegen.OptionError) as e:
+        cagegen.cage(v, f, **kwargs)
+    assert e.value.option == keyword
+    assert keyword in str(e.value)
+    assert isinstance(e.value, cagegen.CageError)
+
+
+def test_unknown_keyword_is_type_error(sphere):
+    with pytest.raises(TypeError):
+        cagegen.cage(*sphere, resolutoin=8)
+
+
+def test_panic_becomes_internal_error():
+    with pytest.raises(cagegen.InternalError, match="panic") as e:
+        cagegen._core._panic()
+    assert isinstance(e.value, cagegen.CageError)
+    assert type(e.value).__name__ == "InternalError"
+
+
+def test_check_reports_invalid_cage(sphere):
+    v, f = sphere
+    # The mesh itself is not a cage of itself (it touches every mesh face); a shrunken copy
+    # leaves every vertex outside.
+    rep = cagegen.check(v, f, 0.5 * v, f)
+    assert rep["valid"] is False
+    assert rep["enclosure"]["vertices_not_inside"] == len(v)
+    assert rep["reasons"]
+    ok = cagegen.check(v, f, 2.0 * v, f)
+    assert ok["valid"], ok["reasons"]
+    assert ok["enclosure"]["min_gap"] > 0.5
+
+
+# ------------------------------------------------------------------------------------------
+# Coordinates and deformation.
+
+
+def _inner_points(rng, n=200):
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    return d * rng.uniform(0.05, 0.8, size=(n, 1))
+
+
+def test_mean_value_coordinates_reproduce_affine_maps():
+    rng = np.random.default_rng(1)
+    cv, cf = icosphere(1)
+    p = _inner_points(rng)
+    w = cagegen.mean_value_coordinates(p, cv, cf)
+    assert w.shape == (len(p), len(cv)) and w.dtype == np.float64
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-12)
+    assert (w > 0).all()  # convex cage, points inside
+    np.testing.assert_allclose(w @ cv, p, atol=1e-12)
+    a = rng.normal(size=(3, 3)) + 2 * np.eye(3)
+    t = rng.normal(size=3)
+    moved = cagegen.deform(w, cv, cf, cv @ a.T + t)
+    np.testing.assert_allclose(moved, p @ a.T + t, atol=1e-10)
+
+
+def test_green_coordinates_reproduce_similarities():
+    rng = np.random.default_rng(2)
+    cv, cf = icosphere(1)
+    p = _inner_points(rng)
+    g = cagegen.green_coordinates(p, cv, cf)
+    assert g.phi.shape == (len(p), len(cv)) and g.psi.shape == (len(p), len(cf))
+    np.testing.assert_allclose(g.phi.sum(axis=1), 1.0, atol=1e-10)
+    np.testing.assert_allclose(cagegen.deform(g, cv, cf, cv), p, atol=1e-10)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    s, t = 1.7, rng.normal(size=3)
+    moved = cagegen.deform(g, cv, cf, s * cv @ q.T + t)
+    np.testing.assert_allclose(moved, s * p @ q.T + t, atol=1e-9)
+    # A plain tuple works as well.
+    np.testing.assert_allclose(cagegen.deform((g.phi, g.psi), cv, cf, cv), p, atol=1e-10)
+
+
+def test_coordinates_errors():
+    cv, cf = icosphere(1)
+    outside = np.array([[0.0, 0.0, 3.0]])
+    with pytest.raises(cagegen.MeshError, match="outside"):
+        cagegen.mean_value_coordinates(outside, cv, cf)
+    w = cagegen.mean_value_coordinates(outside, cv, cf, allow_outside=True)
+    np.testing.assert_allclose(w @ cv, outside, atol=1e-9)
+    with pytest.raises(cagegen.MeshError, match="outside"):
+        cagegen.green_coordinates(outside, cv, cf)
+    with pytest.raises(cagegen.MeshError, match="not closed"):
+        cagegen.mean_value_coordinates([[0, 0, 0]], cv, cf[:-1])
+    with pytest.raises(cagegen.MeshError, match="outward"):
+        cagegen.green_coordinates([[0, 0, 0]], cv, cf[:, ::-1])
+    w = cagegen.mean_value_coordinates([[0, 0, 0]], cv, cf)
+    with pytest.raises(cagegen.MeshError, match="deformed_cage_vertices"):
+        cagegen.deform(w, cv, cf, cv[:-1])
+    with pytest.raises(cagegen.MeshError, match="weights"):
+        cagegen.deform(w[:, :-1], cv, cf, cv)
+    with pytest.raises(cagegen.OptionError):
+        cagegen.mean_value_coordinates([[0, 0, 0]], cv, cf, tolerance=-1)
+
+
+def test_deform_mesh_with_its_cage(sphere):
+    v, f = sphere
+    c = cagegen.cage(v, f, target_vertices=40)
+    g = cagegen.green_coordinates(v, c.vertices, c.faces)
+    moved = cagegen.deform(g, c.vertices, c.faces, 2.0 * c.vertices)
+    np.testing.assert_allclose(moved, 2.0 * v, atol=1e-9)
+
+
+# ------------------------------------------------------------------------------------------
+# Fitting, rendering, files.
+
+
+def test_fit_loop_and_catmull_clark(sphere):
+    v, f = sphere
+    c = cagegen.cage(v, f, resolution=6, quads=True)
+    for faces, scheme, k in ((c.faces, "loop", 3), (c.quads, "catmull-clark", 4)):
+        r = cagegen.fit(v, f, c.vertices, faces, levels=1, iterations=3)
+        assert r.report["scheme"] == scheme
+        assert r.control_faces.shape[1] == k
+        assert len(r.control_vertices) > len(c.vertices)
+        assert r.surface_vertices.shape[1] == 3 and r.surface_faces.shape[1] == 3
+        errs = [it["max_error"] for it in r.report["iterations"]]
+        # The fitted surface is much closer than the cage it starts from.
+        assert r.report["max_error"] < 0.5 * errs[0]
+        # Surface points lie near the unit sphere (the mesh is inscribed in it).
+        radius = np.linalg.norm(r.surface_vertices, axis=1)
+        assert np.abs(radius - 1).max() < 0.05
+    with pytest.raises(cagegen.OptionError) as e:
+        cagegen.fit(v, f, c.vertices, c.faces, levels=-1)
+    assert e.value.option == "levels"
+
+
+def _png_size(data: bytes) -> tuple[int, int]:
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    length, kind = struct.unpack(">I4s", data[8:16])
+    assert kind == b"IHDR"
+    w, h = struct.unpack(">II", data[16:24])
+    assert zlib.crc32(data[12:16 + length]) == struct.unpack(">I", data[16 + length:20 + length])[0]
+    return w, h
+
+
+def test_render_png(sphere):
+    v, f = sphere
+    c = cagegen.cage(v, f, resolution=6)
+    png = cagegen.render(v, f, c.vertices, c.faces, width=120, height=90)
+    assert isinstance(png, bytes)
+    assert _png_size(png) == (120, 90)
+    alone = cagegen.render(v, f, width=64, height=64, view="all")
+    assert _png_size(alone) == (64, 64) and alone != png
+    with pytest.raises(cagegen.OptionError) as e:
+        cagegen.render(v, f, view="back")
+    assert e.value.option == "view"
+    with pytest.raises(cagegen.OptionError) as e:
+        cagegen.render(v, f, width=10**6)
+    assert e.value.option == "size"
+
+
+@pytest.mark.parametrize("ext", ["obj", "ply", "off"])
+def test_write_read_roundtrip(tmp_path, ring, ext):
+    v, f = ring
+    p = tmp_path / f"ring.{ext}"
+    cagegen.write_mesh(p, v, f)
+    v2, f2 = cagegen.read_mesh(str(p))
+    np.testing.assert_array_equal(v2, v)
+    np.testing.assert_array_equal(f2, f)
+    assert f2.dtype == np.int64 and v2.dtype == np.float64
+    assert [q.name for q in tmp_path.iterdir()] == [p.name]  # no temporary left
+
+
+def test_read_errors_name_the_file(tmp_path):
+    missing = tmp_path / "nope.obj"
+    with pytest.raises(cagegen.MeshFileError, match="nope.obj") as e:
+        cagegen.read_mesh(missing)
+    assert isinstance(e.value, cagegen.MeshError)
+    junk = tmp_path / "junk.off"
+    junk.write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n")
+    with pytest.raises(cagegen.MeshFileError, match="junk.off"):
+        cagegen.read_mesh(junk)
+    with pytest.raises(cagegen.MeshFileError, match="extension"):
+        cagegen.read_mesh(tmp_path / "mesh.xyz")
+    with pytest.raises(cagegen.MeshFileError, match="no_dir"):
+        cagegen.write_mesh(tmp_path / "no_dir" / "a.obj", *icosphere(0))
+
+
+def test_trimesh_adapter(sphere):
+    trimesh = pytest.importorskip("trimesh")
+    import cagegen.trimesh as ct
+
+    v, f = sphere
+    mesh = trimesh.Trimesh(v, f)
+    out = ct.cage(mesh, target_vertices=30)
+    assert isinstance(out, trimesh.Trimesh)
+    assert len(out.vertices) == 30
+    assert out.is_watertight and out.is_winding_consistent and out.volume > mesh.volume
+    assert out.metadata["cagegen"]["cage_vertices"] == 30
+    assert out.metadata["cagegen_valid"] is True
+    ref = cagegen.cage(mesh.vertices, mesh.faces, target_vertices=30)
+    np.testing.assert_array_equal(out.vertices, ref.vertices)
+    with pytest.raises(cagegen.MeshError):
+        ct.cage(trimesh.Scene())
+
+
+def test_shared_meshes(shared_meshes):
+    names = ["torus.STL", "Kitten.off", "fandisk.obj"]
+    found = [shared_meshes / n for n in names if (shared_meshes / n).is_file()]
+    if not found:
+        pytest.skip(f"none of {names} in {shared_meshes}")
+    for p in found:
+        v, f = cagegen.read_mesh(p)
+        c = cagegen.cage(v, f, resolution=10)
+        assert c.valid, p
+        assert cagegen.check(v, f, c.vertices, c.faces)["valid"], p
+
+
+def test_torus_genus_kept_homeomorphic():
+    v, f = torus(n=24, m=12)
+    c = cagegen.cage(v, f, homeomorphic=True, resolution=8)
+    assert c.report["topology_matches"]
+    assert len(c.vertices) - len(c.faces) // 2 == 0
