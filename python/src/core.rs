@@ -218,9 +218,10 @@ pub struct CageOut {
 pub fn cage(mesh: Mesh, args: &CageArgs) -> Result<CageOut> {
     let opts = cage_options(args)?;
     let c = cagegen::cage(&tri(mesh), &opts).map_err(|e| {
-        let mut f = pipeline_failure(e);
         // A target that cannot be reached is the target the caller gave.
-        if f.kind == Kind::BadOption("target_vertices") && args.target_faces.is_some() {
+        let stuck = matches!(e, cagegen::Error::Simplify(_));
+        let mut f = pipeline_failure(e);
+        if stuck && args.target_faces.is_some() {
             f.kind = Kind::BadOption("target_faces");
         }
         f

@@ -289,7 +289,7 @@ def test_coordinates_errors():
 
 def test_deform_mesh_with_its_cage(sphere):
     v, f = sphere
-    c = cagegen.cage(v, f, target_vertices=40)
+    c = cagegen.cage(v, f, resolution=6)
     g = cagegen.green_coordinates(v, c.vertices, c.faces)
     moved = cagegen.deform(g, c.vertices, c.faces, 2.0 * c.vertices)
     np.testing.assert_allclose(moved, 2.0 * v, atol=1e-9)
@@ -377,14 +377,15 @@ def test_trimesh_adapter(sphere):
 
     v, f = sphere
     mesh = trimesh.Trimesh(v, f)
-    out = ct.cage(mesh, target_vertices=30)
+    out = ct.cage(mesh, resolution=8, frame="axis")
     assert isinstance(out, trimesh.Trimesh)
-    assert len(out.vertices) == 30
     assert out.is_watertight and out.is_winding_consistent and out.volume > mesh.volume
-    assert out.metadata["cagegen"]["cage_vertices"] == 30
+    assert out.metadata["cagegen"]["cage_vertices"] == len(out.vertices)
+    assert out.metadata["cagegen"]["options"]["frame"] == "axis"
     assert out.metadata["cagegen_valid"] is True
-    ref = cagegen.cage(mesh.vertices, mesh.faces, target_vertices=30)
+    ref = cagegen.cage(v, f, resolution=8, frame="axis")
     np.testing.assert_array_equal(out.vertices, ref.vertices)
+    np.testing.assert_array_equal(out.faces, ref.faces)
     with pytest.raises(cagegen.MeshError):
         ct.cage(trimesh.Scene())
 

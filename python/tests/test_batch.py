@@ -125,13 +125,16 @@ def test_cli_local(tmp_path):
     (inp / "b.obj").write_text("v 1 2\n")
     env = dict(os.environ, PYTHONPATH="")
     cmd = [sys.executable, "-m", "cagegen.batch", str(inp), str(out), "--engine", "local"]
-    p = subprocess.run(cmd + ["-r", "6", "--target-vertices", "20"], capture_output=True,
-                       text=True, env=env, timeout=120)
+    p = subprocess.run(cmd + ["-r", "6", "--frame", "axis", "--no-homeomorphic"],
+                       capture_output=True, text=True, env=env, timeout=120)
     assert p.returncode == 1, p.stderr  # one input failed
     rows = read_rows(out)
     assert [r["ok"] for r in rows] == [True, False]
     assert "b.obj" in p.stderr and "FAILED" in p.stderr
-    assert len(cagegen.read_mesh(out / "a.cage.obj")[0]) == 20
+    rep = json.loads((out / "a.report.json").read_text())
+    assert rep["resolution"] == 6 and rep["options"]["frame"] == "axis"
+    assert rep["options"]["homeomorphic"] is False
+    assert len(cagegen.read_mesh(out / "a.cage.obj")[0]) == rep["cage_vertices"]
     cagegen.write_mesh(inp / "c.obj", *icosphere(2))
     p = subprocess.run(cmd + ["--margin", "0.5"], capture_output=True, text=True, env=env,
                        timeout=120)

@@ -25,9 +25,11 @@ def test_python_thread_runs_during_a_long_call(elk):
     t = threading.Thread(target=counter)
     t.start()
     try:
-        time.sleep(0.05)
-        before = count
-        start = time.perf_counter()
+        # The counter's rate when it has the interpreter to itself.
+        before, start = count, time.perf_counter()
+        time.sleep(0.2)
+        free_rate = (count - before) / (time.perf_counter() - start)
+        before, start = count, time.perf_counter()
         c = cagegen.cage(v, f, homeomorphic=True, resolution=40)
         seconds = time.perf_counter() - start
         during = count - before
@@ -35,11 +37,14 @@ def test_python_thread_runs_during_a_long_call(elk):
         stop.set()
         t.join()
     assert c.valid
-    assert seconds > 0.2, f"the call took {seconds:.3f} s, too short to measure"
-    # With the GIL held for the call the counter could not move (at most one switch interval
-    # of 5 ms before the call starts); released, it counts all along.
-    rate = during / seconds
-    assert rate > 20_000, f"{during} increments in {seconds:.2f} s"
+    assert seconds > 0.5, f"the call took {seconds:.3f} s, too short to measure"
+    # Were the GIL held for the call, the counter would get one switch interval (5 ms) at
+    # most, before the call takes the GIL: about free_rate * 0.005 increments (a regular
+    # expression that holds the GIL for 2 s lets it count that much). Released, it counts
+    # all along, if more slowly while the cage's threads share the cores.
+    assert during > free_rate * 0.1, (
+        f"{during} increments in {seconds:.2f} s (free rate {free_rate:.0f}/s)"
+    )
 
 
 def test_thread_pool_makes_several_cages():
