@@ -226,8 +226,8 @@ pub fn cage(mesh: Mesh, args: &CageArgs) -> Result<CageOut> {
         }
         f
     })?;
-    let mut report = serde_json::to_value(&c.report)
-        .map_err(|e| Failure::new(Kind::Internal, e.to_string()))?;
+    let mut report =
+        serde_json::to_value(&c.report).map_err(|e| Failure::new(Kind::Internal, e.to_string()))?;
     let valid = report
         .get("check")
         .and_then(|c| c.get("valid"))

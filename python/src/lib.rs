@@ -85,7 +85,9 @@ fn run<T: Send>(py: Python<'_>, f: impl FnOnce() -> core::Result<T> + Send) -> P
 }
 
 fn points(a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 3]>> {
-    let s = a.as_slice().map_err(|e| MeshError::new_err(e.to_string()))?;
+    let s = a
+        .as_slice()
+        .map_err(|e| MeshError::new_err(e.to_string()))?;
     if a.shape()[1] != 3 {
         return Err(MeshError::new_err("points must have shape (n, 3)"));
     }
@@ -93,9 +95,13 @@ fn points(a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 3]>> {
 }
 
 fn faces<const N: usize>(a: &PyReadonlyArray2<'_, u32>) -> PyResult<Vec<[u32; N]>> {
-    let s = a.as_slice().map_err(|e| MeshError::new_err(e.to_string()))?;
+    let s = a
+        .as_slice()
+        .map_err(|e| MeshError::new_err(e.to_string()))?;
     if a.shape()[1] != N {
-        return Err(MeshError::new_err(format!("faces must have shape (m, {N})")));
+        return Err(MeshError::new_err(format!(
+            "faces must have shape (m, {N})"
+        )));
     }
     Ok(s.chunks_exact(N)
         .map(|c| std::array::from_fn(|i| c[i]))
@@ -288,7 +294,12 @@ fn fit<'py>(
         core::fit(m, cv, tris, quads, levels, iterations, smoothness)
     })?;
     let k = r.control_faces.first().map_or(3, Vec::len);
-    let flat: Vec<i64> = r.control_faces.iter().flatten().map(|&i| i.into()).collect();
+    let flat: Vec<i64> = r
+        .control_faces
+        .iter()
+        .flatten()
+        .map(|&i| i.into())
+        .collect();
     let control_faces = Array2::from_shape_vec((r.control_faces.len(), k), flat)
         .map_err(|e| InternalError::new_err(e.to_string()))?
         .into_pyarray(py);
@@ -325,12 +336,11 @@ fn render<'py>(
     Ok(PyBytes::new(py, &bytes))
 }
 
+type MeshArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>);
+
 /// Reads a mesh file: (vertices, faces).
 #[pyfunction]
-fn read_mesh<'py>(
-    py: Python<'py>,
-    path: PathBuf,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>)> {
+fn read_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<MeshArrays<'py>> {
     let (v, f) = run(py, move || core::read_mesh(&path))?;
     Ok((f64_array(py, v), index_array(py, &f)))
 }
@@ -358,7 +368,9 @@ fn write_mesh(
 /// `InternalError`).
 #[pyfunction]
 fn _panic(py: Python<'_>) -> PyResult<()> {
-    run(py, || -> core::Result<()> { panic!("deliberate test panic") })
+    run(py, || -> core::Result<()> {
+        panic!("deliberate test panic")
+    })
 }
 
 #[pymodule]
