@@ -407,3 +407,17 @@ def test_torus_genus_kept_homeomorphic():
     c = cagegen.cage(v, f, homeomorphic=True, resolution=8)
     assert c.report["topology_matches"]
     assert len(c.vertices) - len(c.faces) // 2 == 0
+
+
+def test_stubs_cover_the_compiled_module():
+    import ast
+    from importlib import resources
+
+    pkg = resources.files("cagegen")
+    assert pkg.joinpath("py.typed").is_file()
+    tree = ast.parse(pkg.joinpath("_core.pyi").read_text())
+    stubbed = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+    public = {n for n in dir(cagegen._core) if not n.startswith("__")}
+    assert public == stubbed
+    for name in cagegen.__all__:
+        assert getattr(cagegen, name).__doc__ or name == "DEFAULT_OPTIONS", name
