@@ -24,6 +24,7 @@ py="$venv/bin/python"
 "$py" -m pip install --quiet --upgrade pip
 # Binary wheels only for the dependencies (Ray and pyarrow have no quick source build); the
 # package itself is built from source by maturin (pip builds a local folder anew every time).
+echo "python-tests: installing ./python[ray,test] (the first build of the wheel takes minutes)"
 "$py" -m pip install --quiet --only-binary=numpy,ray,pyarrow,pandas,trimesh \
     "./python[ray,test]"
 "$py" -c 'import cagegen, sys; print("python-tests: cagegen from", cagegen.__file__, "on", sys.version.split()[0])'

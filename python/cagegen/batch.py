@@ -56,13 +56,24 @@ CAGE_OPTIONS = (
 RESULTS = "results.jsonl"
 
 
-def discover(inp: str | os.PathLike[str]) -> list[Path]:
-    """The inputs of a batch: a folder's mesh files (sorted), a manifest's listed paths (in
-    order), or a single mesh file. Raises ``FileNotFoundError`` when ``inp`` does not exist."""
+def discover(
+    inp: str | os.PathLike[str], out: str | os.PathLike[str] | None = None
+) -> list[Path]:
+    """The inputs of a batch: a folder's mesh files (sorted; when the folder is also the
+    output folder ``out``, without the ``*.cage.obj`` made there), a manifest's listed paths
+    (in order), or a single mesh file. Raises ``FileNotFoundError`` when ``inp`` does not
+    exist."""
     p = Path(inp)
     if p.is_dir():
+        own = out is not None and _same_file(p, Path(out))
         return sorted(
-            (c for c in p.iterdir() if c.is_file() and c.suffix.lower() in MESH_EXTENSIONS),
+            (
+                c
+                for c in p.iterdir()
+                if c.is_file()
+                and c.suffix.lower() in MESH_EXTENSIONS
+                and not (own and c.name.endswith(".cage.obj"))
+            ),
             key=lambda c: c.name,
         )
     if not p.exists():
@@ -247,8 +258,8 @@ def run(
         raise TypeError(f"unknown cage option(s): {', '.join(unknown)}")
     if engine not in ("local", "ray"):
         raise ValueError(f'engine must be "local" or "ray", got {engine!r}')
-    inputs = discover(inp)
     out = Path(out)
+    inputs = discover(inp, out)
     out.mkdir(parents=True, exist_ok=True)
     previous = _previous_rows(out)
     rows: dict[int, dict[str, Any]] = {}

@@ -145,3 +145,15 @@ def test_cli_local(tmp_path):
     p = subprocess.run(cmd[:3] + [str(tmp_path / "nowhere"), str(out)], capture_output=True,
                        text=True, env=env, timeout=120)
     assert p.returncode == 2 and "nowhere" in p.stderr
+
+
+def test_output_folder_inside_input_folder(tmp_path):
+    d = tmp_path / "meshes"
+    d.mkdir()
+    cagegen.write_mesh(d / "s.obj", *icosphere(1))
+    for _ in range(2):  # the second run must not take s.cage.obj for an input
+        rows = batch.run(d, d, engine="local", quiet=True, **OPTS)
+        assert [Path(r["input"]).name for r in rows] == ["s.obj"] and rows[0]["ok"]
+    assert sorted(p.name for p in d.iterdir()) == [
+        "results.jsonl", "s.cage.obj", "s.obj", "s.report.json"
+    ]
