@@ -260,7 +260,7 @@ def check(
     ``valid`` and ``reasons``. ``margin`` is an absolute smallest gap (0: only no contact)."""
     m = _mesh(vertices, faces)
     c = _mesh(cage_vertices, cage_faces, "cage_")
-    g = _float("margin", margin)
+    g = _float("margin", margin) or 0.0
     if g < 0:
         raise _option_error("margin", f"must be zero or positive, got {margin}")
     return json.loads(_core.check(*m, *c, g))
@@ -398,7 +398,7 @@ def fit(
     cv = _points(cage_vertices, "cage_vertices")
     cf = _faces(cage_faces, "cage_faces", len(cv), corners=(3, 4))
     s = _float("smoothness", smoothness)
-    if s < 0:
+    if s is None or s < 0:
         raise _option_error("smoothness", f"must be zero or positive, got {smoothness}")
     out = _core.fit(*m, cv, cf, _int("levels", levels, 0), _int("iterations", iterations, 1), s)
     return Fit(*out[:4], report=json.loads(out[4]))
