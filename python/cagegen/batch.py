@@ -7,8 +7,10 @@ For each input ``NAME.EXT``, ``OUT/NAME.cage.obj`` and ``OUT/NAME.report.json`` 
 (each to a temporary name, then renamed: a killed run leaves no partial file), and
 ``OUT/results.jsonl`` gets exactly one row per input, in input order::
 
-    {"input": "/abs/elk.off", "ok": true, "cage": "OUT/elk.cage.obj",
-     "report": "OUT/elk.report.json", "error": null, "seconds": 0.31}
+    {"input": "/abs/elk.off", "ok": true, "cage": "/abs/OUT/elk.cage.obj",
+     "report": "/abs/OUT/elk.report.json", "error": null, "seconds": 0.31}
+
+(paths absolute).
 
 A file that cannot be read or caged gets ``ok: false`` and its ``error``, and stops nothing. A
 rerun skips inputs whose cage and report are both there (without rewriting them; the report is
@@ -258,7 +260,7 @@ def run(
         raise TypeError(f"unknown cage option(s): {', '.join(unknown)}")
     if engine not in ("local", "ray"):
         raise ValueError(f'engine must be "local" or "ray", got {engine!r}')
-    out = Path(out)
+    out = Path(os.path.abspath(out))
     inputs = discover(inp, out)
     out.mkdir(parents=True, exist_ok=True)
     previous = _previous_rows(out)

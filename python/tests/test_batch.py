@@ -47,8 +47,10 @@ def check_outputs(out: Path, rows: list[dict], expected: dict[str, bool]) -> Non
         assert set(r) == {"input", "ok", "cage", "report", "error", "seconds"}
         name = Path(r["input"]).name
         assert r["ok"] == expected[name], r
+        assert Path(r["input"]).is_absolute()
         if r["ok"]:
             assert r["error"] is None
+            assert Path(r["cage"]).is_absolute() and Path(r["report"]).is_absolute()
             v, f = cagegen.read_mesh(r["cage"])
             rep = json.loads(Path(r["report"]).read_text())
             assert rep["valid"] and rep["cage_vertices"] == len(v)
