@@ -1,0 +1,180 @@
+"""cagegen for Blender: a coarse bounding cage around the active mesh, bound to a deform modifier.
+
+`object.cagegen_cage` reads the active object's evaluated mesh (modifiers applied, object-local
+coordinates), makes a cage with the cagegen Python package (bundled as a wheel), links it as
+`<object>_cage` (same transform, wire display, not rendered) and, optionally, adds and binds a
+Mesh Deform or Surface Deform modifier on the source object that follows the cage. On any failure
+the operator reports why, returns {'CANCELLED'} and removes whatever it added.
+"""
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+
+DEFORMS = [
+    ('NONE', "None", "Only make the cage"),
+    ('MESH_DEFORM', "Mesh Deform", "Bind a Mesh Deform modifier (harmonic coordinates) to the cage"),
+    ('SURFACE_DEFORM', "Surface Deform", "Bind a Surface Deform modifier to the cage"),
+]
+
+
+def _settings(cls):
+    """The operator's settings, shared by the operator and the panel's property group."""
+    cls.__annotations__ = dict(
+        target_vertices=IntProperty(
+            name="Target Vertices", default=0, min=0, soft_max=5000,
+            description="Simplify the cage to exactly this many vertices (0: the voxel cage)"),
+        homeomorphic=BoolProperty(
+            name="Homeomorphic", default=True,
+            description="Raise the resolution until the cage has the genus of the mesh"),
+        margin=FloatProperty(
+            name="Margin", default=0.05, min=0.001, max=0.2, precision=3,
+            description="Smallest gap between cage and mesh, as a fraction of the voxel edge"),
+        deform=EnumProperty(
+            name="Deform", items=DEFORMS, default='MESH_DEFORM',
+            description="Modifier added to the source object and bound to the cage"),
+    )
+    return cls
+
+
+def mesh_arrays(obj, depsgraph):
+    """The evaluated mesh of `obj` as (vertices (n, 3) float64, triangles (m, 3) int32), local."""
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    try:
+        mesh.calc_loop_triangles()
+        co = np.empty(3 * len(mesh.vertices), np.float32)
+        mesh.vertices.foreach_get("co", co)
+        tris = np.empty(3 * len(mesh.loop_triangles), np.int32)
+        mesh.loop_triangles.foreach_get("vertices", tris)
+    finally:
+        evaluated.to_mesh_clear()
+    return co.reshape(-1, 3).astype(np.float64), tris.reshape(-1, 3)
+
+
+def _bind(context, obj, cage_obj, kind):
+    """Adds a `kind` modifier on `obj` following `cage_obj` and binds it; the modifier and an
+    error message (None when bound)."""
+    mod = obj.modifiers.new(name="Cage", type=kind)
+    if kind == 'MESH_DEFORM':
+        mod.object = cage_obj
+        bind = bpy.ops.object.meshdeform_bind
+    else:
+        mod.target = cage_obj
+        bind = bpy.ops.object.surfacedeform_bind
+    try:
+        with context.temp_override(object=obj, active_object=obj):
+            bind(modifier=mod.name)
+    except RuntimeError as e:
+        return mod, f"binding failed: {e}"
+    # A failed bind does not raise: the modifier just stays unbound.
+    if not mod.is_bound:
+        return mod, "binding failed (the modifier stayed unbound)"
+    return mod, None
+
+
+@_settings
+class OBJECT_OT_cagegen_cage(bpy.types.Operator):
+    """Make a coarse bounding cage around the active mesh and bind a deform modifier to it"""
+    bl_idname = "object.cagegen_cage"
+    bl_label = "Make Cage"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        obj = context.active_object
+        if obj is None:
+            return self._fail("No active object: select a mesh")
+        if obj.type != 'MESH':
+            return self._fail(f"The active object {obj.name!r} is a {obj.type.lower()}, not a mesh")
+        if obj.mode != 'OBJECT':
+            return self._fail("Switch to Object Mode first")
+        vertices, faces = mesh_arrays(obj, context.evaluated_depsgraph_get())
+        if len(faces) == 0:
+            return self._fail(f"The mesh of {obj.name!r} has no faces")
+        try:
+            import cagegen
+        except ImportError as e:
+            return self._fail(f"The cagegen package is not available: {e}")
+
+        wm = context.window_manager
+        wm.progress_begin(0, 1)
+        self._status(context, f"cagegen: caging {obj.name} ({len(vertices)} vertices)...")
+        try:
+            cage = cagegen.cage(
+                vertices, faces, homeomorphic=self.homeomorphic, margin=self.margin,
+                target_vertices=self.target_vertices or None)
+        except Exception as e:  # cagegen.CageError (bad input) and anything unexpected
+            return self._fail(f"cagegen: {e}")
+        finally:
+            wm.progress_end()
+            self._status(context, None)
+        if not cage.valid:
+            return self._fail("cagegen: the cage failed its check: "
+                              + "; ".join(cage.report.get("check", {}).get("reasons", [])))
+
+        mesh = bpy.data.meshes.new(obj.name + "_cage")
+        mesh.from_pydata(np.asarray(cage.vertices).tolist(), [], np.asarray(cage.faces).tolist())
+        mesh.update()
+        cage_obj = bpy.data.objects.new(obj.name + "_cage", mesh)
+        cage_obj.matrix_world = obj.matrix_world.copy()
+        cage_obj.display_type = 'WIRE'
+        cage_obj.hide_render = True
+        (obj.users_collection[0] if obj.users_collection else context.scene.collection) \
+            .objects.link(cage_obj)
+
+        if self.deform != 'NONE':
+            mod, error = _bind(context, obj, cage_obj, self.deform)
+            if error:
+                obj.modifiers.remove(mod)
+                bpy.data.objects.remove(cage_obj)
+                bpy.data.meshes.remove(mesh)
+                return self._fail(f"{self.deform.replace('_', ' ').title()}: {error}")
+        self.report({'INFO'}, f"{cage_obj.name}: {len(mesh.vertices)} vertices, "
+                              f"{len(mesh.polygons)} faces, resolution {cage.report.get('resolution')}")
+        return {'FINISHED'}
+
+    def _fail(self, message):
+        self.report({'ERROR'}, message)
+        return {'CANCELLED'}
+
+    @staticmethod
+    def _status(context, text):
+        if context.workspace is not None:
+            context.workspace.status_text_set(text)
+
+
+@_settings
+class CagegenSettings(bpy.types.PropertyGroup):
+    """The panel's settings (`scene.cagegen`), passed to the operator."""
+
+
+class VIEW3D_PT_cagegen(bpy.types.Panel):
+    bl_label = "cagegen"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Cage"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        settings = context.scene.cagegen
+        for name in ("target_vertices", "homeomorphic", "margin", "deform"):
+            layout.prop(settings, name)
+        op = layout.operator(OBJECT_OT_cagegen_cage.bl_idname, icon='MOD_MESHDEFORM')
+        for name in ("target_vertices", "homeomorphic", "margin", "deform"):
+            setattr(op, name, getattr(settings, name))
+
+
+CLASSES = (CagegenSettings, OBJECT_OT_cagegen_cage, VIEW3D_PT_cagegen)
+
+
+def register():
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.cagegen = PointerProperty(type=CagegenSettings)
+
+
+def unregister():
+    del bpy.types.Scene.cagegen
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)
