@@ -37,6 +37,10 @@ def _settings(cls):
     return cls
 
 
+def mod_label(kind):
+    return dict((k, n) for k, n, _ in DEFORMS)[kind]
+
+
 def mesh_arrays(obj, depsgraph):
     """The evaluated mesh of `obj` as (vertices (n, 3) float64, triangles (m, 3) int32), local."""
     evaluated = obj.evaluated_get(depsgraph)
@@ -52,25 +56,11 @@ def mesh_arrays(obj, depsgraph):
     return co.reshape(-1, 3).astype(np.float64), tris.reshape(-1, 3)
 
 
-def _bind(context, obj, cage_obj, kind):
-    """Adds a `kind` modifier on `obj` following `cage_obj` and binds it; the modifier and an
-    error message (None when bound)."""
-    mod = obj.modifiers.new(name="Cage", type=kind)
-    if kind == 'MESH_DEFORM':
-        mod.object = cage_obj
-        bind = bpy.ops.object.meshdeform_bind
-    else:
-        mod.target = cage_obj
-        bind = bpy.ops.object.surfacedeform_bind
-    try:
-        with context.temp_override(object=obj, active_object=obj):
-            bind(modifier=mod.name)
-    except RuntimeError as e:
-        return mod, f"binding failed: {e}"
-    # A failed bind does not raise: the modifier just stays unbound.
-    if not mod.is_bound:
-        return mod, "binding failed (the modifier stayed unbound)"
-    return mod, None
+def _run_bind(context, obj, mod):
+    """Runs the bind operator of `mod` (a Mesh or Surface Deform modifier of `obj`)."""
+    bind = bpy.ops.object.meshdeform_bind if mod.type == 'MESH_DEFORM' else bpy.ops.object.surfacedeform_bind
+    with context.temp_override(object=obj, active_object=obj):
+        bind(modifier=mod.name)
 
 
 @_settings
@@ -123,12 +113,19 @@ class OBJECT_OT_cagegen_cage(bpy.types.Operator):
             .objects.link(cage_obj)
 
         if self.deform != 'NONE':
-            mod, error = _bind(context, obj, cage_obj, self.deform)
+            mod = obj.modifiers.new(name="Cage", type=self.deform)
+            setattr(mod, "object" if self.deform == 'MESH_DEFORM' else "target", cage_obj)
+            try:
+                _run_bind(context, obj, mod)
+                # A failed bind does not raise: the modifier just stays unbound.
+                error = None if mod.is_bound else "the modifier stayed unbound"
+            except RuntimeError as e:
+                error = str(e)
             if error:
                 obj.modifiers.remove(mod)
                 bpy.data.objects.remove(cage_obj)
                 bpy.data.meshes.remove(mesh)
-                return self._fail(f"{self.deform.replace('_', ' ').title()}: {error}")
+                return self._fail(f"{mod_label(self.deform)} binding failed: {error}")
         self.report({'INFO'}, f"{cage_obj.name}: {len(mesh.vertices)} vertices, "
                               f"{len(mesh.polygons)} faces, resolution {cage.report.get('resolution')}")
         return {'FINISHED'}
