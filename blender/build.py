@@ -4,7 +4,8 @@ Run it with a Python that has `bpy` (PyPI `bpy`, Blender as a module) and `matur
 cagegen wheel for this platform from `python/` (maturin, release, abi3), stages the extension
 (`__init__.py`, `blender_manifest.toml` with the wheel and its platform added, `wheels/`), and
 writes `OUT/cagegen-<version>.zip` with Blender's own builder (`blender_ext.py build`, shipped
-inside bpy). `--wheel` bundles an already built wheel instead. Prints the zip's path last.
+inside bpy). `--wheel` bundles an already built wheel instead. Prints the zip's path (alone on stdout;
+the tools' output goes to stderr).
 """
 
 import argparse
@@ -40,7 +41,7 @@ def build_wheel(out_dir):
     if not os.path.exists(manifest):
         sys.exit(f"build.py: {manifest} does not exist (the Python package is needed)")
     subprocess.run([sys.executable, "-m", "maturin", "build", "--release", "--manifest-path", manifest,
-                    "--interpreter", sys.executable, "--out", out_dir], check=True)
+                    "--interpreter", sys.executable, "--out", out_dir], check=True, stdout=sys.stderr)
     wheels = glob.glob(os.path.join(out_dir, "cagegen-*.whl"))
     if len(wheels) != 1:
         sys.exit(f"build.py: expected one wheel from maturin, found {wheels}")
@@ -78,7 +79,7 @@ def main():
             manifest = tomllib.load(f)
         zip_path = os.path.join(os.path.abspath(args.out), f"{manifest['id']}-{manifest['version']}.zip")
         subprocess.run([sys.executable, blender_ext, "build", "--source-dir", stage,
-                        "--output-filepath", zip_path], check=True)
+                        "--output-filepath", zip_path], check=True, stdout=sys.stderr)
     print(zip_path)
 
 
