@@ -136,8 +136,13 @@ class OBJECT_OT_cagegen_cage(bpy.types.Operator):
 
     @staticmethod
     def _status(context, text):
-        if context.workspace is not None:
-            context.workspace.status_text_set(text)
+        """Shows `text` in the status bar (None clears it). The cage call blocks Blender, so the
+        window is redrawn once now for the text to show while it runs (not in background mode)."""
+        if context.workspace is None:
+            return
+        context.workspace.status_text_set(text)
+        if text and context.window and not bpy.app.background:
+            bpy.ops.wm.redraw_timer(type='DRAW_WIN_SWAP', iterations=1)
 
 
 @_settings
