@@ -194,3 +194,12 @@ def test_failed_bind_is_undone(scene, monkeypatch, extension, deform):
 
     monkeypatch.setattr(extension, "_run_bind", bind_then_unbind)
     _refused("binding failed: the modifier stayed unbound", target_vertices=0, deform=deform)
+
+
+def test_edit_mode_is_refused(scene):
+    add_mesh_object("elk", *read_off(ELK))
+    bpy.ops.object.mode_set(mode='EDIT')
+    try:
+        _refused("Object Mode")
+    finally:
+        bpy.ops.object.mode_set(mode='OBJECT')
