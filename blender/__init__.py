@@ -87,20 +87,31 @@ class OBJECT_OT_cagegen_cage(bpy.types.Operator):
             return self._fail(f"The cagegen package is not available: {e}")
 
         wm = context.window_manager
-        wm.progress_begin(0, 1)
+        wm.progress_begin(0, 100)
         self._status(context, f"cagegen: caging {obj.name} ({len(vertices)} vertices)...")
+
+        def progress(stage, fraction):
+            # Told each stage and how far the simplification is: shown in the status bar and
+            # the cursor's progress counter. Esc is not seen while the call blocks; Ctrl-C is.
+            if fraction is not None:
+                wm.progress_update(int(100 * fraction))
+            self._status(context, f"cagegen: {obj.name}: {stage}"
+                         + (f" {100 * fraction:.0f}%" if fraction is not None else ""))
+            return True
+
         try:
             cage = cagegen.cage(
                 vertices, faces, homeomorphic=self.homeomorphic, margin=self.margin,
-                target_vertices=self.target_vertices or None)
+                target_vertices=self.target_vertices or None, progress=progress)
         except Exception as e:  # cagegen.CageError (bad input) and anything unexpected
             return self._fail(f"cagegen: {e}")
         finally:
             wm.progress_end()
             self._status(context, None)
         if not cage.valid:
+            failures = cage.report.get("check", {}).get("failures", [])
             return self._fail("cagegen: the cage failed its check: "
-                              + "; ".join(cage.report.get("check", {}).get("reasons", [])))
+                              + "; ".join(f["kind"] for f in failures))
 
         mesh = bpy.data.meshes.new(obj.name + "_cage")
         mesh.from_pydata(np.asarray(cage.vertices).tolist(), [], np.asarray(cage.faces).tolist())

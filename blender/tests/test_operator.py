@@ -64,7 +64,7 @@ def test_cage_binds_and_deforms(scene, cagegen, deform, target):
         assert len(cage_v) == len(direct.vertices) and len(cage_f) == len(direct.faces)
     # Valid around the mesh it was made for, both in the source's local coordinates.
     report = cagegen.check(mesh_v, mesh_f, cage_v, cage_f)
-    assert report["valid"], report["reasons"]
+    assert report["valid"], report["failures"]
     assert report["enclosure"]["vertices_not_inside"] == 0
     assert report["cage"]["closed"] and report["cage"]["outward"]
     assert report["cage"]["self_intersecting_pairs"] == 0
@@ -114,7 +114,7 @@ def test_shared_mesh_surface_deform(scene, cagegen):
     cage_v, cage_f = cage_arrays(bpy.data.objects["Kitten_cage"])
     assert len(cage_v) == 120
     report = cagegen.check(mesh_v, mesh_f, cage_v, cage_f)
-    assert report["valid"], report["reasons"]
+    assert report["valid"], report["failures"]
     assert report["cage"]["genus"] == [1]
     assert obj.modifiers[0].is_bound
 

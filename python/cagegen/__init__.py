@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from os import PathLike
 from typing import Any, NamedTuple
@@ -29,11 +30,19 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from . import _core
-from ._core import CageError, InternalError, MeshError, MeshFileError, OptionError
+from ._core import (
+    CageError,
+    CancelledError,
+    InternalError,
+    MeshError,
+    MeshFileError,
+    OptionError,
+)
 
 __all__ = [
     "Cage",
     "CageError",
+    "CancelledError",
     "DEFAULT_OPTIONS",
     "Fit",
     "GreenCoordinates",
@@ -203,6 +212,7 @@ def cage(
     frame: str = "pca",
     max_resolution: int | None = None,
     quads: bool = False,
+    progress: Callable[[str, float | None], object] | None = None,
 ) -> Cage:
     """Builds a coarse bounding cage of a triangle mesh.
 
@@ -221,6 +231,11 @@ def cage(
         frame: ``"pca"`` (principal axes) or ``"axis"`` (world axes).
         max_resolution: where the homeomorphic search stops; None takes the library's default.
         quads: also return the voxel quads (``Cage.quads``).
+        progress: called as ``progress(stage, fraction)`` when each stage starts (``stage`` a
+            name such as ``"voxelize"`` or ``"simplify"``) and every few dozen collapses of the
+            simplification (``fraction`` of it done, else None); a false answer stops the run
+            with :class:`CancelledError`. It runs on the calling thread, holding the GIL. Ctrl-C
+            (a pending signal) stops the run too, raising ``KeyboardInterrupt``.
 
     Returns:
         A :class:`Cage` that passed the exact checker.
@@ -230,8 +245,11 @@ def cage(
             pipeline refuses (all faces degenerate, coordinates out of range).
         OptionError: an option out of range (``.option`` names the keyword).
         InternalError: a bug.
+        CancelledError: ``progress`` returned a false value.
     """
     v, f = _mesh(vertices, faces)
+    if progress is not None and not callable(progress):
+        raise _option_error("progress", "must be callable or None")
     if frame not in ("pca", "axis"):
         raise _option_error("frame", f'must be "pca" or "axis", got {frame!r}')
     out_v, out_f, out_q, report = _core.cage(
@@ -247,6 +265,7 @@ def cage(
         frame,
         _int("max_resolution", max_resolution, 1),
         _bool("quads", quads),
+        progress,
     )
     rep = json.loads(report)
     return Cage(vertices=out_v, faces=out_f, valid=bool(rep["valid"]), report=rep, quads=out_q)
@@ -257,7 +276,7 @@ def check(
 ) -> dict[str, Any]:
     """Checks a cage against a mesh exactly; returns the checker's report (the JSON of
     ``cagegen check --json``): ``cage`` and ``mesh`` facts, ``enclosure``, ``tightness``,
-    ``valid`` and ``reasons``. ``margin`` is an absolute smallest gap (0: only no contact)."""
+    ``valid`` and ``failures`` (each a dict with a ``kind``). ``margin`` is an absolute smallest gap (0: only no contact)."""
     m = _mesh(vertices, faces)
     c = _mesh(cage_vertices, cage_faces, "cage_")
     g = _float("margin", margin) or 0.0

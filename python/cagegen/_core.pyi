@@ -2,6 +2,7 @@
 which convert and validate their arguments first)."""
 
 import os
+from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -27,6 +28,9 @@ class OptionError(CageError):
 class InternalError(CageError):
     """A bug in cagegen, including a Rust panic."""
 
+class CancelledError(CageError):
+    """The progress callback returned False, so the run stopped."""
+
 def default_options() -> str: ...
 def cage(
     vertices: F64,
@@ -41,6 +45,7 @@ def cage(
     frame: str | None,
     max_resolution: int | None,
     quads: bool | None,
+    progress: Callable[[str, float | None], object] | None = None,
 ) -> tuple[F64, I64, I64 | None, str]: ...
 def check(
     vertices: F64, faces: U32, cage_vertices: F64, cage_faces: U32, margin: float

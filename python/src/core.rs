@@ -7,11 +7,11 @@
 //! field), and errors as a [`Failure`] of one of four [`Kind`]s.
 
 use cagegen::coords::{self, CoordsError, CoordsOptions};
-use cagegen::frame::FrameKind;
 use cagegen::io::{self, Faces, IoError};
 use cagegen::render::{self, RenderError, RenderOptions, View};
 use cagegen::subdiv::{self, ControlMesh, FitOptions, SubdivError};
-use cagegen::{CageOptions, CheckOptions, TriMesh};
+use cagegen::{CageOptions, CheckOptions, FrameKind, Progress, TriMesh};
+use std::ops::ControlFlow;
 use std::path::Path;
 
 /// What kind of error a [`Failure`] is; the glue maps each to one Python exception class.
@@ -25,6 +25,8 @@ pub enum Kind {
     BadOption(&'static str),
     /// A bug (including a caught panic).
     Internal,
+    /// The progress callback (or a signal such as Ctrl-C) stopped the run.
+    Cancelled,
 }
 
 /// An error for Python: its kind and a message that names what is wrong.
@@ -56,44 +58,33 @@ fn tri(m: Mesh) -> TriMesh {
 }
 
 /// Maps the pipeline's error to a [`Failure`]: the one place that knows `cagegen::Error`.
-/// `BadOption` messages name the option in words; the keyword is recognised from them.
 pub fn pipeline_failure(e: cagegen::Error) -> Failure {
     use cagegen::Error as E;
     let message = e.to_string();
     let kind = match &e {
-        E::Bug(_) => Kind::Internal,
-        E::BadOption(m) => Kind::BadOption(option_keyword(m)),
-        E::TooFine(..) => Kind::BadOption("resolution"),
-        E::Simplify(_) => Kind::BadOption("target_vertices"),
-        E::NoFaces
-        | E::AllDegenerate
-        | E::BadIndex { .. }
-        | E::NonFinite(_)
-        | E::OutOfRange { .. }
-        | E::TooSmallForPosition { .. } => Kind::Mesh,
+        E::BadOption { option, .. } => Kind::BadOption(option_keyword(option)),
+        E::TooFine { .. } => Kind::BadOption("resolution"),
+        E::Simplify { .. } => Kind::BadOption("target_vertices"),
+        E::Cancelled => Kind::Cancelled,
+        e if e.is_bad_mesh() => Kind::Mesh,
+        _ => Kind::Internal,
     };
     Failure::new(kind, message)
 }
 
-/// The Python keyword a `BadOption` message of the pipeline is about (see
-/// `CageOptions::validate`).
-fn option_keyword(message: &str) -> &'static str {
-    let m = message.to_ascii_lowercase();
-    [
-        ("margin", "margin"),
-        ("smoothing step", "smooth_iterations"),
-        ("sparse factor", "sparse_factor"),
-        ("max_resolution", "max_resolution"),
-        ("maximum resolution", "max_resolution"),
-        ("resolution", "resolution"),
-        ("quads", "quads"),
-        ("faces", "target_faces"),
-        ("vertices", "target_vertices"),
-        ("target", "target_vertices"),
-    ]
-    .iter()
-    .find(|(needle, _)| m.contains(needle))
-    .map_or("options", |&(_, k)| k)
+/// The Python keyword of a `CageOptions` field named by `Error::BadOption`.
+fn option_keyword(option: &str) -> &'static str {
+    match option {
+        "margin" => "margin",
+        "resolution" => "resolution",
+        "sparse_factor" => "sparse_factor",
+        "max_resolution" => "max_resolution",
+        "quads" => "quads",
+        "target_faces" => "target_faces",
+        "target_vertices" | "targets" => "target_vertices",
+        "smooth_step" => "smooth_iterations",
+        _ => "options",
+    }
 }
 
 fn coords_failure(what: &str, e: CoordsError) -> Failure {
@@ -214,12 +205,25 @@ pub struct CageOut {
     pub report_json: String,
 }
 
-/// `cagegen::cage`.
-pub fn cage(mesh: Mesh, args: &CageArgs) -> Result<CageOut> {
+/// Told a stage's name and, within the simplification, the fraction done; false cancels.
+pub type ProgressFn<'a> = dyn Fn(&str, Option<f64>) -> bool + Sync + 'a;
+
+/// `cagegen::cages` with at most one target: the cage, `progress` told along the way.
+pub fn cage(mesh: Mesh, args: &CageArgs, progress: &ProgressFn) -> Result<CageOut> {
     let opts = cage_options(args)?;
-    let c = cagegen::cage(&tri(mesh), &opts).map_err(|e| {
+    let tell = |p: &Progress| {
+        if progress(p.stage.name(), p.fraction) {
+            ControlFlow::Continue(())
+        } else {
+            ControlFlow::Break(())
+        }
+    };
+    let last = cagegen::cages(&tri(mesh), &opts, &tell).and_then(|mut all| {
+        all.pop().ok_or_else(|| cagegen::Error::Cancelled)
+    });
+    let c = last.map_err(|e| {
         // A target that cannot be reached is the target the caller gave.
-        let stuck = matches!(e, cagegen::Error::Simplify(_));
+        let stuck = matches!(e, cagegen::Error::Simplify { .. });
         let mut f = pipeline_failure(e);
         if stuck && args.target_faces.is_some() {
             f.kind = Kind::BadOption("target_faces");

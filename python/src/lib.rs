@@ -44,6 +44,12 @@ create_exception!(
 );
 create_exception!(
     cagegen,
+    CancelledError,
+    CageError,
+    "The progress callback returned False, so the run stopped."
+);
+create_exception!(
+    cagegen,
     InternalError,
     CageError,
     "A bug in cagegen (including a Rust panic); please report it with the input."
@@ -55,6 +61,7 @@ fn to_pyerr(py: Python<'_>, f: Failure) -> PyErr {
         Kind::Mesh => MeshError::new_err(f.message),
         Kind::File => MeshFileError::new_err(f.message),
         Kind::Internal => InternalError::new_err(f.message),
+        Kind::Cancelled => CancelledError::new_err(f.message),
         Kind::BadOption(keyword) => {
             let err = OptionError::new_err(format!("{keyword}: {}", f.message));
             // Best effort: an exception instance always takes attributes.
@@ -156,7 +163,7 @@ type CageResult<'py> = (
 /// A cage: (vertices, faces, quads or None, report JSON). `None` options keep the defaults.
 #[pyfunction]
 #[pyo3(signature = (vertices, faces, resolution, sparse_factor, homeomorphic, target_vertices,
-    target_faces, margin, smooth_iterations, frame, max_resolution, quads))]
+    target_faces, margin, smooth_iterations, frame, max_resolution, quads, progress=None))]
 #[allow(clippy::too_many_arguments)]
 fn cage<'py>(
     py: Python<'py>,
@@ -172,6 +179,7 @@ fn cage<'py>(
     frame: Option<String>,
     max_resolution: Option<usize>,
     quads: Option<bool>,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<CageResult<'py>> {
     let m = mesh(&vertices, &faces)?;
     let args = core::CageArgs {
@@ -186,7 +194,26 @@ fn cage<'py>(
         max_resolution,
         quads,
     };
-    let c = run(py, move || core::cage(m, &args))?;
+    // Called without the GIL: it takes the GIL back to look for a pending signal (Ctrl-C) and
+    // to ask the Python callback, whose false answer (or exception) cancels the run.
+    let raised: std::sync::Mutex<Option<PyErr>> = std::sync::Mutex::new(None);
+    let tell = |stage: &str, fraction: Option<f64>| {
+        Python::attach(|py| {
+            let answer = py.check_signals().and_then(|()| match &progress {
+                Some(cb) => cb.call1(py, (stage, fraction))?.is_truthy(py),
+                None => Ok(true),
+            });
+            answer.unwrap_or_else(|e| {
+                *raised.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                false
+            })
+        })
+    };
+    let c = run(py, || core::cage(m, &args, &tell));
+    if let Some(e) = raised.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(e);
+    }
+    let c = c?;
     Ok((
         f64_array(py, c.positions),
         index_array(py, &c.triangles),
@@ -381,6 +408,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MeshFileError", py.get_type::<MeshFileError>())?;
     m.add("OptionError", py.get_type::<OptionError>())?;
     m.add("InternalError", py.get_type::<InternalError>())?;
+    m.add("CancelledError", py.get_type::<CancelledError>())?;
     m.add_function(wrap_pyfunction!(default_options, m)?)?;
     m.add_function(wrap_pyfunction!(cage, m)?)?;
     m.add_function(wrap_pyfunction!(check, m)?)?;

@@ -14,7 +14,7 @@ from conftest import icosphere, torus
 
 def assert_valid(v, f, c):
     rep = cagegen.check(v, f, c.vertices, c.faces)
-    assert rep["valid"], rep["reasons"]
+    assert rep["valid"], rep["failures"]
     assert rep["enclosure"]["vertices_not_inside"] == 0
     return rep
 
@@ -218,9 +218,9 @@ def test_check_reports_invalid_cage(sphere):
     rep = cagegen.check(v, f, 0.5 * v, f)
     assert rep["valid"] is False
     assert rep["enclosure"]["vertices_not_inside"] == len(v)
-    assert rep["reasons"]
+    assert any(x["kind"] == "vertices_not_inside" for x in rep["failures"])
     ok = cagegen.check(v, f, 2.0 * v, f)
-    assert ok["valid"], ok["reasons"]
+    assert ok["valid"], ok["failures"]
     assert ok["enclosure"]["min_gap"] > 0.5
 
 
