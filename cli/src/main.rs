@@ -730,6 +730,34 @@ fn weights_fit_mesh(
     }
 }
 
+/// The control mesh of `fit`: the cage's faces as the file has them. A cage made only of quads
+/// is refined by Catmull-Clark (unless `scheme` is "loop"), any other by Loop on its triangles;
+/// "catmull-clark" asked of a cage that is not all quads is an error naming the cage.
+fn fit_control_mesh(
+    cage_path: &Path,
+    scheme: &str,
+) -> Result<cagegen::subdiv::ControlMesh, Failure> {
+    use cagegen::subdiv::ControlMesh;
+    let cage = io::read_polygons(cage_path).map_err(bad_input)?;
+    match (cage.quads(), scheme) {
+        (Some(quads), "auto" | "catmull-clark") => Ok(ControlMesh::Quads {
+            positions: cage.positions,
+            quads,
+        }),
+        (None, "catmull-clark") => Err(bad_input(anyhow!(
+            "{}: --scheme catmull-clark needs a cage made of quads only",
+            cage_path.display()
+        ))),
+        _ => {
+            let cage = cage.into_triangles();
+            Ok(ControlMesh::Triangles {
+                positions: cage.positions,
+                triangles: cage.triangles,
+            })
+        }
+    }
+}
+
 fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
     use cagegen::subdiv::{self, ControlMesh, FitOptions, SubdivError};
     let inputs = [a.mesh.as_path(), a.cage.as_path()];
@@ -746,32 +774,7 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
         )));
     }
     let mesh = read(&a.mesh)?;
-    // The cage's faces as the file has them: a cage made only of quads is refined by
-    // Catmull-Clark (unless --scheme loop), any other by Loop on its triangles.
-    let cage = io::read_polygons(&a.cage).map_err(bad_input)?;
-    let quads = match cage.quads() {
-        Some(quads) if a.scheme != "loop" => Some(ControlMesh::Quads {
-            positions: cage.positions.clone(),
-            quads,
-        }),
-        _ => None,
-    };
-    let control = match (quads, a.scheme.as_str()) {
-        (Some(q), _) => q,
-        (None, "catmull-clark") => {
-            return Err(bad_input(anyhow!(
-                "{}: --scheme catmull-clark needs a cage made of quads only",
-                a.cage.display()
-            )))
-        }
-        (None, _) => {
-            let cage = cage.into_triangles();
-            ControlMesh::Triangles {
-                positions: cage.positions,
-                triangles: cage.triangles,
-            }
-        }
-    };
+    let control = fit_control_mesh(&a.cage, &a.scheme)?;
     let scheme = match control.scheme() {
         subdiv::Scheme::Loop => "loop",
         subdiv::Scheme::CatmullClark => "catmull-clark",
