@@ -888,7 +888,9 @@ impl MeanValueWeights {
     /// w.save(&path).unwrap();
     /// let bytes = std::fs::read(&path).unwrap();
     /// assert!(bytes.starts_with(b"\x93NUMPY\x01\x00"));
-    /// assert_eq!(bytes.len(), 64 + 8 * 4); // the padded header, then 1 x 4 f64
+    /// // The header padded to a multiple of 64 bytes, then 1 x 4 little-endian f64.
+    /// assert_eq!(bytes.len(), 128 + 8 * 4);
+    /// assert_eq!(bytes[128..136], w.weights()[0].to_le_bytes());
     /// assert_eq!(MeanValueWeights::load(&path, &cage).unwrap(), w);
     /// std::fs::remove_file(&path).unwrap();
     /// ```
