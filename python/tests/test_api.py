@@ -421,3 +421,37 @@ def test_stubs_cover_the_compiled_module():
     assert public == stubbed
     for name in cagegen.__all__:
         assert getattr(cagegen, name).__doc__ or name == "DEFAULT_OPTIONS", name
+
+
+def test_progress_is_told_every_stage_and_can_cancel(sphere):
+    v, f = sphere
+    seen = []
+
+    def tell(stage, fraction):
+        seen.append((stage, fraction))
+        return True
+
+    c = cagegen.cage(v, f, resolution=12, target_vertices=40, progress=tell)
+    assert len(c.vertices) == 40
+    stages = [s for s, _ in seen]
+    for stage in ("prepare", "voxelize", "smooth", "simplify", "check"):
+        assert stage in stages, stages
+    fractions = [x for s, x in seen if x is not None]
+    assert fractions and all(0.0 <= x <= 1.0 for x in fractions)
+    assert fractions == sorted(fractions), "the simplification's fraction only grows"
+
+    # A false answer stops the run at the next report: here, at the simplification.
+    def stop_at_simplify(stage, fraction):
+        return stage != "simplify"
+
+    with pytest.raises(cagegen.CancelledError):
+        cagegen.cage(v, f, resolution=12, target_vertices=40, progress=stop_at_simplify)
+
+    # An exception in the callback cancels the run and reaches the caller as itself.
+    def boom(stage, fraction):
+        raise RuntimeError("from the callback")
+
+    with pytest.raises(RuntimeError, match="from the callback"):
+        cagegen.cage(v, f, resolution=8, progress=boom)
+    with pytest.raises(cagegen.OptionError):
+        cagegen.cage(v, f, resolution=8, progress=42)
