@@ -28,8 +28,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Options of [`check`].
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Options of [`check`]; deserialized, every field is optional.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 #[non_exhaustive]
 pub struct CheckOptions {
     /// Smallest gap allowed between cage and mesh, absolute; zero asks only that they do not

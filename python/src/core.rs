@@ -153,6 +153,12 @@ pub struct CageArgs {
 }
 
 fn cage_options(a: &CageArgs) -> Result<CageOptions> {
+    if a.target_vertices.is_some() && a.target_faces.is_some() {
+        return Err(Failure::new(
+            Kind::BadOption("target_vertices"),
+            "give target_vertices or target_faces, not both",
+        ));
+    }
     let mut o = CageOptions::default();
     if let Some(n) = a.resolution {
         o = o.with_resolution(n);
