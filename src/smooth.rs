@@ -107,152 +107,250 @@ pub fn smooth(
     index: &MeshIndex,
     opts: &SmoothOptions,
 ) -> SmoothStats {
-    let nv = positions.len();
-    let inc = Incidence::new(nv, triangles);
-    let mut stats = SmoothStats::default();
-    let corners = |p: &[DVec3], t: usize| triangles[t].map(|i| p[i as usize]);
-    let boxes_of = |p: &[DVec3]| -> Vec<Aabb> {
-        (0..triangles.len())
-            .into_par_iter()
-            .map(|t| tri_aabb(&corners(p, t)))
-            .collect()
-    };
-    let mut cage_bvh = Bvh::build(&boxes_of(positions));
-    // A lower bound of each face's distance to the mesh. A face that moved by at most d keeps
-    // at least (clearance - d), so most steps need no query at all; the bound is refreshed by
-    // an exact query when it runs low. Queries look no farther than `cap`.
-    let cap = opts.clearance_cap;
-    let need = opts.margin * (1.0 + 1e-9);
-    let mut clearance: Vec<f64> = (0..triangles.len())
-        .into_par_iter()
-        .map(|t| {
-            index
-                .clearance(&corners(positions, t), need, cap)
-                .unwrap_or(0.0)
-        })
-        .collect();
-    let mut pending = clearance.clone();
-    // Per face, the mesh face that came nearest in its last exact test (u32::MAX for none).
-    let mut witness = vec![u32::MAX; triangles.len()];
-    // Round stamps: which faces changed in a round, and which of them meet another face.
-    let mut in_round = vec![u32::MAX; triangles.len()];
-    let mut bad_round = vec![u32::MAX; triangles.len()];
-    let mut rounds_total = 0u32;
+    let mut smoother = Smoother::new(positions, triangles, index, opts);
     for _ in 0..opts.iterations {
-        let old: Vec<DVec3> = positions.to_vec();
-        let step: Vec<DVec3> = (0..nv)
-            .into_par_iter()
-            .map(|v| laplacian(&old, triangles, inc.of(v), v as u32) * opts.step)
-            .collect();
-        let mut new: Vec<DVec3> = old.iter().zip(&step).map(|(p, s)| *p + *s).collect();
-        let mut moving: Vec<bool> = step
-            .iter()
-            .map(|s| s.length() > opts.tolerance.max(0.0) && s.length() > 0.0)
-            .collect();
-        let mut halvings = vec![0u8; nv];
-        stats.proposed += moving.iter().filter(|&&m| m).count();
-        let mut dirty_vertices: Vec<u32> = (0..nv as u32).filter(|&v| moving[v as usize]).collect();
-        if dirty_vertices.is_empty() {
-            break;
+        match smoother.iteration(positions) {
+            None => break,
+            Some(max_move) => {
+                if max_move <= opts.tolerance {
+                    break;
+                }
+            }
         }
-        stats.iterations += 1;
+    }
+    smoother.stats
+}
+
+/// The boxes of the cage faces at positions `p`, in face order.
+fn face_boxes(p: &[DVec3], triangles: &[[u32; 3]]) -> Vec<Aabb> {
+    (0..triangles.len())
+        .into_par_iter()
+        .map(|t| tri_aabb(&corners(p, triangles, t)))
+        .collect()
+}
+
+/// The corners of cage face `t` at positions `p`.
+fn corners(p: &[DVec3], triangles: &[[u32; 3]], t: usize) -> Tri {
+    triangles[t].map(|i| p[i as usize])
+}
+
+/// The state the smoothing keeps across its iterations and rounds.
+struct Smoother<'a> {
+    triangles: &'a [[u32; 3]],
+    index: &'a MeshIndex,
+    opts: &'a SmoothOptions,
+    inc: Incidence,
+    cage_bvh: Bvh,
+    /// A lower bound of each face's distance to the mesh. A face that moved by at most d keeps
+    /// at least (clearance - d), so most steps need no query at all; the bound is refreshed by
+    /// an exact query when it runs low. Queries look no farther than `opts.clearance_cap`.
+    clearance: Vec<f64>,
+    /// The bounds at the positions of the iteration under way, adopted when it ends.
+    pending: Vec<f64>,
+    /// Per face, the mesh face that came nearest in its last exact test (u32::MAX for none).
+    witness: Vec<u32>,
+    /// Round stamps: which faces changed in a round, and which of them meet another face.
+    in_round: Vec<u32>,
+    bad_round: Vec<u32>,
+    rounds_total: u32,
+    stats: SmoothStats,
+}
+
+/// One iteration's proposed steps: the positions before and after, which vertices still
+/// move, and how often each step was halved.
+struct Proposal {
+    old: Vec<DVec3>,
+    new: Vec<DVec3>,
+    moving: Vec<bool>,
+    halvings: Vec<u8>,
+}
+
+impl<'a> Smoother<'a> {
+    /// The cage's incidence, face hierarchy and clearance bounds at its starting positions.
+    fn new(
+        positions: &[DVec3],
+        triangles: &'a [[u32; 3]],
+        index: &'a MeshIndex,
+        opts: &'a SmoothOptions,
+    ) -> Smoother<'a> {
+        let inc = Incidence::new(positions.len(), triangles);
+        let cage_bvh = Bvh::build(&face_boxes(positions, triangles));
+        let cap = opts.clearance_cap;
+        let need = opts.margin * (1.0 + 1e-9);
+        let clearance: Vec<f64> = (0..triangles.len())
+            .into_par_iter()
+            .map(|t| {
+                index
+                    .clearance(&corners(positions, triangles, t), need, cap)
+                    .unwrap_or(0.0)
+            })
+            .collect();
+        let pending = clearance.clone();
+        Smoother {
+            triangles,
+            index,
+            opts,
+            inc,
+            cage_bvh,
+            clearance,
+            pending,
+            witness: vec![u32::MAX; triangles.len()],
+            in_round: vec![u32::MAX; triangles.len()],
+            bad_round: vec![u32::MAX; triangles.len()],
+            rounds_total: 0,
+            stats: SmoothStats::default(),
+        }
+    }
+
+    /// One iteration of the flow: proposes the steps, then cuts back the unsafe ones round by
+    /// round until every changed face is accepted, and moves `positions`. The largest vertex
+    /// move, or `None` when no vertex had a step worth taking.
+    fn iteration(&mut self, positions: &mut [DVec3]) -> Option<f64> {
+        let mut prop = self.propose(positions);
+        self.stats.proposed += prop.moving.iter().filter(|&&m| m).count();
+        let nv = positions.len() as u32;
+        let mut dirty_vertices: Vec<u32> = (0..nv).filter(|&v| prop.moving[v as usize]).collect();
+        if dirty_vertices.is_empty() {
+            return None;
+        }
+        self.stats.iterations += 1;
         let mut rounds = 0;
         while !dirty_vertices.is_empty() {
             rounds += 1;
-            let mut dirty_faces: Vec<u32> = dirty_vertices
-                .iter()
-                .flat_map(|&v| inc.of(v as usize).iter().copied())
-                .collect();
-            dirty_faces.sort_unstable();
-            dirty_faces.dedup();
-            cage_bvh.refit(&boxes_of(&new));
-            let stamp = rounds_total;
-            rounds_total += 1;
-            for &t in &dirty_faces {
-                in_round[t as usize] = stamp;
-            }
-            let ctx = FaceCheck {
-                old: &old,
-                new: &new,
-                tris: triangles,
-                cage_bvh: &cage_bvh,
-                index,
-                margin: opts.margin,
-                cap,
-            };
-            // Pairs first, each once: a pair of two changed faces is tested by the one with
-            // the smaller index. Every pair with a changed face is tested whatever else fails,
-            // so after the last round every pair has been seen at its final positions.
-            let meets: Vec<[u32; 2]> = dirty_faces
-                .par_iter()
-                .flat_map_iter(|&t| ctx.pairs_meeting(t, |u| in_round[u as usize] == stamp))
-                .collect();
-            for &[t, u] in &meets {
-                for f in [t, u] {
-                    bad_round[f as usize] = stamp;
-                    // Valid at the old position, where a face without a moving corner stays.
-                    pending[f as usize] = clearance[f as usize];
-                }
-            }
-            let results: Vec<(u32, Result<f64, ()>, u32)> = dirty_faces
-                .par_iter()
-                .filter(|&&t| bad_round[t as usize] != stamp)
-                .map(|&t| {
-                    let mut w = Some(witness[t as usize]).filter(|&w| w != u32::MAX);
-                    let r = ctx.face_ok(t as usize, clearance[t as usize], &mut w);
-                    (t, r, w.unwrap_or(u32::MAX))
-                })
-                .collect();
-            let mut failed: Vec<u32> = Vec::new();
-            for (t, r, w) in results {
-                witness[t as usize] = w;
-                match r {
-                    Ok(c) => pending[t as usize] = c,
-                    Err(()) => {
-                        pending[t as usize] = clearance[t as usize];
-                        failed.push(t);
-                    }
-                }
-            }
-            let mut blame: Vec<u32> = failed
-                .iter()
-                .chain(meets.iter().flatten())
-                .flat_map(|&t| triangles[t as usize])
-                .filter(|&v| moving[v as usize])
-                .collect();
-            blame.sort_unstable();
-            blame.dedup();
+            let blame = self.round(&prop, &dirty_vertices);
             // Past a few rounds, stop halving and drop steps outright so the loop ends fast.
-            let drop_now = rounds > 6;
-            for &v in &blame {
-                let v = v as usize;
-                if halvings[v] == 0 {
-                    stats.halved += 1;
-                }
-                halvings[v] += 1;
-                if halvings[v] > 3 || drop_now {
-                    new[v] = old[v];
-                    moving[v] = false;
-                    stats.dropped += 1;
-                } else {
-                    new[v] = old[v] + (new[v] - old[v]) * 0.5;
-                }
-            }
+            self.cut_back(&mut prop, &blame, rounds > 6);
             dirty_vertices = blame;
         }
-        let max_move = old
+        let max_move = prop
+            .old
             .iter()
-            .zip(&new)
+            .zip(&prop.new)
             .map(|(a, b)| a.distance(*b))
             .fold(0.0, f64::max);
-        positions.copy_from_slice(&new);
-        clearance.copy_from_slice(&pending);
-        stats.last_max_move = max_move;
-        if max_move <= opts.tolerance {
-            break;
+        positions.copy_from_slice(&prop.new);
+        self.clearance.copy_from_slice(&self.pending);
+        self.stats.last_max_move = max_move;
+        Some(max_move)
+    }
+
+    /// The Laplacian step of every vertex from `positions`, and which of them are worth taking.
+    fn propose(&self, positions: &[DVec3]) -> Proposal {
+        let nv = positions.len();
+        let old: Vec<DVec3> = positions.to_vec();
+        let step: Vec<DVec3> = (0..nv)
+            .into_par_iter()
+            .map(|v| laplacian(&old, self.triangles, self.inc.of(v), v as u32) * self.opts.step)
+            .collect();
+        let new: Vec<DVec3> = old.iter().zip(&step).map(|(p, s)| *p + *s).collect();
+        let moving: Vec<bool> = step
+            .iter()
+            .map(|s| s.length() > self.opts.tolerance.max(0.0) && s.length() > 0.0)
+            .collect();
+        Proposal {
+            old,
+            new,
+            moving,
+            halvings: vec![0u8; nv],
         }
     }
-    stats
+
+    /// One round: tests every face at a vertex of `dirty_vertices` at its proposed position and
+    /// records the new clearance bounds. The moving vertices of the faces that failed, sorted.
+    fn round(&mut self, prop: &Proposal, dirty_vertices: &[u32]) -> Vec<u32> {
+        let mut dirty_faces: Vec<u32> = dirty_vertices
+            .iter()
+            .flat_map(|&v| self.inc.of(v as usize).iter().copied())
+            .collect();
+        dirty_faces.sort_unstable();
+        dirty_faces.dedup();
+        let boxes = face_boxes(&prop.new, self.triangles);
+        self.cage_bvh.refit(&boxes);
+        let stamp = self.rounds_total;
+        self.rounds_total += 1;
+        for &t in &dirty_faces {
+            self.in_round[t as usize] = stamp;
+        }
+        let ctx = FaceCheck {
+            old: &prop.old,
+            new: &prop.new,
+            tris: self.triangles,
+            cage_bvh: &self.cage_bvh,
+            index: self.index,
+            margin: self.opts.margin,
+            cap: self.opts.clearance_cap,
+        };
+        // Pairs first, each once: a pair of two changed faces is tested by the one with
+        // the smaller index. Every pair with a changed face is tested whatever else fails,
+        // so after the last round every pair has been seen at its final positions.
+        let in_round = &self.in_round;
+        let meets: Vec<[u32; 2]> = dirty_faces
+            .par_iter()
+            .flat_map_iter(|&t| ctx.pairs_meeting(t, |u| in_round[u as usize] == stamp))
+            .collect();
+        for &[t, u] in &meets {
+            for f in [t, u] {
+                self.bad_round[f as usize] = stamp;
+                // Valid at the old position, where a face without a moving corner stays.
+                self.pending[f as usize] = self.clearance[f as usize];
+            }
+        }
+        let (bad_round, clearance, witness) = (&self.bad_round, &self.clearance, &self.witness);
+        let results: Vec<(u32, Result<f64, ()>, u32)> = dirty_faces
+            .par_iter()
+            .filter(|&&t| bad_round[t as usize] != stamp)
+            .map(|&t| {
+                let mut w = Some(witness[t as usize]).filter(|&w| w != u32::MAX);
+                let r = ctx.face_ok(t as usize, clearance[t as usize], &mut w);
+                (t, r, w.unwrap_or(u32::MAX))
+            })
+            .collect();
+        let failed = self.record(results);
+        let mut blame: Vec<u32> = failed
+            .iter()
+            .chain(meets.iter().flatten())
+            .flat_map(|&t| self.triangles[t as usize])
+            .filter(|&v| prop.moving[v as usize])
+            .collect();
+        blame.sort_unstable();
+        blame.dedup();
+        blame
+    }
+
+    /// Keeps the witnesses and bounds of the face tests; the faces that failed, in order.
+    fn record(&mut self, results: Vec<(u32, Result<f64, ()>, u32)>) -> Vec<u32> {
+        let mut failed: Vec<u32> = Vec::new();
+        for (t, r, w) in results {
+            self.witness[t as usize] = w;
+            match r {
+                Ok(c) => self.pending[t as usize] = c,
+                Err(()) => {
+                    self.pending[t as usize] = self.clearance[t as usize];
+                    failed.push(t);
+                }
+            }
+        }
+        failed
+    }
+
+    /// Halves the steps of the `blame`d vertices, or drops them after a few halvings (or at
+    /// once with `drop_now`).
+    fn cut_back(&mut self, prop: &mut Proposal, blame: &[u32], drop_now: bool) {
+        for &v in blame {
+            let v = v as usize;
+            if prop.halvings[v] == 0 {
+                self.stats.halved += 1;
+            }
+            prop.halvings[v] += 1;
+            if prop.halvings[v] > 3 || drop_now {
+                prop.new[v] = prop.old[v];
+                prop.moving[v] = false;
+                self.stats.dropped += 1;
+            } else {
+                prop.new[v] = prop.old[v] + (prop.new[v] - prop.old[v]) * 0.5;
+            }
+        }
+    }
 }
 
 /// The normalised cotangent Laplacian at `v`: the weighted mean of its neighbours minus `v`,
