@@ -337,76 +337,126 @@ struct FaceGeom {
     mm: [[f64; 3]; 3],
 }
 
-impl Cage {
-    fn new(mesh: &TriMesh, opts: &CoordsOptions) -> Result<Cage, CoordsError> {
-        if !(opts.on_cage_tolerance.is_finite() && opts.on_cage_tolerance >= 0.0) {
-            return Err(CoordsError::BadOption {
-                reason: "on_cage_tolerance must be finite and >= 0",
-            });
+/// The cage's faces with `usize` corners, after checking the option, that there are faces,
+/// that the vertices are finite and that every face has three distinct, existing corners.
+fn checked_faces(mesh: &TriMesh, opts: &CoordsOptions) -> Result<Vec<[usize; 3]>, CoordsError> {
+    if !(opts.on_cage_tolerance.is_finite() && opts.on_cage_tolerance >= 0.0) {
+        return Err(CoordsError::BadOption {
+            reason: "on_cage_tolerance must be finite and >= 0",
+        });
+    }
+    if mesh.triangles.is_empty() {
+        return Err(CoordsError::EmptyCage);
+    }
+    let nv = mesh.positions.len();
+    for (vertex, p) in mesh.positions.iter().enumerate() {
+        if !p.iter().all(|c| c.is_finite()) {
+            return Err(CoordsError::NonFiniteVertex { vertex });
         }
-        if mesh.triangles.is_empty() {
-            return Err(CoordsError::EmptyCage);
-        }
-        let nv = mesh.positions.len();
-        for (vertex, p) in mesh.positions.iter().enumerate() {
-            if !p.iter().all(|c| c.is_finite()) {
-                return Err(CoordsError::NonFiniteVertex { vertex });
-            }
-        }
-        let mut tris = Vec::with_capacity(mesh.triangles.len());
-        for (face, t) in mesh.triangles.iter().enumerate() {
-            for &vertex in t {
-                if vertex as usize >= nv {
-                    return Err(CoordsError::IndexOutOfRange {
-                        face,
-                        vertex,
-                        vertex_count: nv,
-                    });
-                }
-            }
-            if t[0] == t[1] || t[1] == t[2] || t[2] == t[0] {
-                return Err(CoordsError::DegenerateFace { face });
-            }
-            tris.push(t.map(|i| i as usize));
-        }
-        let pos: Vec<DVec3> = mesh.positions.iter().map(|&p| DVec3::from(p)).collect();
-
-        // Closed and consistently oriented: every directed edge once, and its reverse once.
-        let mut directed: HashMap<(usize, usize), usize> = HashMap::with_capacity(3 * tris.len());
-        for (f, t) in tris.iter().enumerate() {
-            for l in 0..3 {
-                let (a, b) = (t[(l + 1) % 3], t[(l + 2) % 3]);
-                if directed.insert((a, b), f).is_some() {
-                    return Err(CoordsError::NotClosed {
-                        face: f,
-                        from: a as u32,
-                        to: b as u32,
-                    });
-                }
-            }
-        }
-        let mut edge_index: HashMap<(usize, usize), usize> = HashMap::with_capacity(directed.len());
-        let mut edges = Vec::with_capacity(directed.len() / 2);
-        let mut face_edges = Vec::with_capacity(tris.len());
-        for (f, t) in tris.iter().enumerate() {
-            let mut fe = [0usize; 3];
-            for (l, slot) in fe.iter_mut().enumerate() {
-                let (a, b) = (t[(l + 1) % 3], t[(l + 2) % 3]);
-                if !directed.contains_key(&(b, a)) {
-                    return Err(CoordsError::NotClosed {
-                        face: f,
-                        from: a as u32,
-                        to: b as u32,
-                    });
-                }
-                let key = (a.min(b), a.max(b));
-                *slot = *edge_index.entry(key).or_insert_with(|| {
-                    edges.push([key.0, key.1]);
-                    edges.len() - 1
+    }
+    let mut tris = Vec::with_capacity(mesh.triangles.len());
+    for (face, t) in mesh.triangles.iter().enumerate() {
+        for &vertex in t {
+            if vertex as usize >= nv {
+                return Err(CoordsError::IndexOutOfRange {
+                    face,
+                    vertex,
+                    vertex_count: nv,
                 });
             }
-            face_edges.push(fe);
         }
+        if t[0] == t[1] || t[1] == t[2] || t[2] == t[0] {
+            return Err(CoordsError::DegenerateFace { face });
+        }
+        tris.push(t.map(|i| i as usize));
+    }
+    Ok(tris)
+}
+
+/// A cage's unique edges, and per face the edge opposite each corner.
+type EdgeLists = (Vec<[usize; 2]>, Vec<[usize; 3]>);
+
+/// The unique undirected edges of `tris`, numbered in order of first appearance, and per face
+/// the edge opposite each corner; an error unless the faces are closed and consistently
+/// oriented (every directed edge once, and its reverse once).
+fn unique_edges(tris: &[[usize; 3]]) -> Result<EdgeLists, CoordsError> {
+    let mut directed: HashMap<(usize, usize), usize> = HashMap::with_capacity(3 * tris.len());
+    for (f, t) in tris.iter().enumerate() {
+        for l in 0..3 {
+            let (a, b) = (t[(l + 1) % 3], t[(l + 2) % 3]);
+            if directed.insert((a, b), f).is_some() {
+                return Err(CoordsError::NotClosed {
+                    face: f,
+                    from: a as u32,
+                    to: b as u32,
+                });
+            }
+        }
+    }
+    let mut edge_index: HashMap<(usize, usize), usize> = HashMap::with_capacity(directed.len());
+    let mut edges = Vec::with_capacity(directed.len() / 2);
+    let mut face_edges = Vec::with_capacity(tris.len());
+    for (f, t) in tris.iter().enumerate() {
+        let mut fe = [0usize; 3];
+        for (l, slot) in fe.iter_mut().enumerate() {
+            let (a, b) = (t[(l + 1) % 3], t[(l + 2) % 3]);
+            if !directed.contains_key(&(b, a)) {
+                return Err(CoordsError::NotClosed {
+                    face: f,
+                    from: a as u32,
+                    to: b as u32,
+                });
+            }
+            let key = (a.min(b), a.max(b));
+            *slot = *edge_index.entry(key).or_insert_with(|| {
+                edges.push([key.0, key.1]);
+                edges.len() - 1
+            });
+        }
+        face_edges.push(fe);
+    }
+    Ok((edges, face_edges))
+}
+
+impl FaceGeom {
+    /// The constants of the face with corners `p`; `None` when it is degenerate (an altitude
+    /// not above `min_altitude`).
+    fn new(p: [DVec3; 3], min_altitude: f64) -> Option<FaceGeom> {
+        let nvec = (p[1] - p[0]).cross(p[2] - p[0]);
+        let twice_area = nvec.length();
+        let len = [0, 1, 2].map(|l| (p[(l + 2) % 3] - p[(l + 1) % 3]).length());
+        let max_len = len[0].max(len[1]).max(len[2]);
+        // The smallest altitude is the one onto the longest edge.
+        if !(twice_area > 0.0 && twice_area / max_len > min_altitude) {
+            return None;
+        }
+        let n = nvec / twice_area;
+        let e = [0, 1, 2].map(|l| (p[(l + 2) % 3] - p[(l + 1) % 3]) / len[l]);
+        let m = [0, 1, 2].map(|l| e[l].cross(n));
+        // The hat function of corner l grows from its opposite edge towards the corner:
+        // gradient = -m[l] * len[l] / (2 area).
+        let mut mm = [[0.0; 3]; 3];
+        for l in 0..3 {
+            for k in 0..3 {
+                mm[l][k] = -(len[l] / twice_area) * m[l].dot(m[k]);
+            }
+        }
+        Some(FaceGeom {
+            n,
+            twice_area,
+            e,
+            m,
+            len,
+            mm,
+        })
+    }
+}
+
+impl Cage {
+    fn new(mesh: &TriMesh, opts: &CoordsOptions) -> Result<Cage, CoordsError> {
+        let tris = checked_faces(mesh, opts)?;
+        let pos: Vec<DVec3> = mesh.positions.iter().map(|&p| DVec3::from(p)).collect();
+        let (edges, face_edges) = unique_edges(&tris)?;
 
         // Only vertices used by faces count for the extent.
         let mut lo = DVec3::splat(f64::INFINITY);
@@ -427,33 +477,9 @@ impl Cage {
         for (f, t) in tris.iter().enumerate() {
             let p = [pos[t[0]], pos[t[1]], pos[t[2]]];
             volume += (p[0] - center).dot((p[1] - center).cross(p[2] - center)) / 6.0;
-            let nvec = (p[1] - p[0]).cross(p[2] - p[0]);
-            let twice_area = nvec.length();
-            let len = [0, 1, 2].map(|l| (p[(l + 2) % 3] - p[(l + 1) % 3]).length());
-            let max_len = len[0].max(len[1]).max(len[2]);
-            // The smallest altitude is the one onto the longest edge.
-            if !(twice_area > 0.0 && twice_area / max_len > min_altitude) {
-                return Err(CoordsError::DegenerateFace { face: f });
-            }
-            let n = nvec / twice_area;
-            let e = [0, 1, 2].map(|l| (p[(l + 2) % 3] - p[(l + 1) % 3]) / len[l]);
-            let m = [0, 1, 2].map(|l| e[l].cross(n));
-            // The hat function of corner l grows from its opposite edge towards the corner:
-            // gradient = -m[l] * len[l] / (2 area).
-            let mut mm = [[0.0; 3]; 3];
-            for l in 0..3 {
-                for k in 0..3 {
-                    mm[l][k] = -(len[l] / twice_area) * m[l].dot(m[k]);
-                }
-            }
-            face.push(FaceGeom {
-                n,
-                twice_area,
-                e,
-                m,
-                len,
-                mm,
-            });
+            face.push(
+                FaceGeom::new(p, min_altitude).ok_or(CoordsError::DegenerateFace { face: f })?,
+            );
         }
         // Zero volume also rejects a cage of two coinciding sheets.
         if !(volume.is_finite() && volume > 0.0) {
@@ -629,117 +655,23 @@ fn mvc_row(
     if !x.is_finite() {
         return Err(PointIssue::NonFinite);
     }
-    for (i, p) in c.pos.iter().enumerate() {
-        let v = *p - x;
-        let d = v.length();
-        if d <= c.tol {
-            row.fill(0.0);
-            row[i] = 1.0;
-            return Ok(());
-        }
-        s.v[i] = v;
-        s.d[i] = d;
-    }
-    if let Some((f, bary)) = c.on_cage(x) {
-        row.fill(0.0);
-        for l in 0..3 {
-            row[c.tris[f][l]] += bary[l];
-        }
+    if s.snap_to_cage(c, x, row) {
         return Ok(());
     }
-    for (e, &[a, b]) in c.edges.iter().enumerate() {
-        let cr = s.v[a].cross(s.v[b]).length();
-        s.theta[e] = cr.atan2(s.v[a].dot(s.v[b]));
-        s.sin_theta[e] = cr / (s.d[a] * s.d[b]);
-        s.r0[e] = cr / c.edge_len[e];
-    }
+    s.edge_terms(c);
     row.fill(0.0);
     let mut omega = 0.0;
-    for (f, t) in c.tris.iter().enumerate() {
-        let g = &c.face[f];
-        let v = [s.v[t[0]], s.v[t[1]], s.v[t[2]]];
-        let d = [s.d[t[0]], s.d[t[1]], s.d[t[2]]];
-        let h = g.n.dot(v[0]);
-        if h.abs() <= c.tol {
-            // In the face's plane but off the face: no solid angle, no weight.
-            continue;
-        }
-        omega += solid_angle(&v, &d, h * g.twice_area);
-        let fe = c.face_edges[f];
-        let th = [s.theta[fe[0]], s.theta[fe[1]], s.theta[fe[2]]];
-        // Signed in-plane distances from the foot of x to the edge lines, positive inside.
-        let pe = [0, 1, 2].map(|l| v[(l + 1) % 3].dot(g.m[l]));
-        if pe.iter().all(|&p| p >= 0.0) {
-            // The paper's expression, halved to the integral's normalization (its weights are
-            // twice `∫ Γ_i / |p - x| du`; only the ratio matters, but the two branches must agree).
-            let sn = [s.sin_theta[fe[0]], s.sin_theta[fe[1]], s.sin_theta[fe[2]]];
-            let det = h * g.twice_area / (d[0] * d[1] * d[2]);
-            let half = 0.5 * (th[0] + th[1] + th[2]);
-            let sh = half.sin();
-            let mut cc = [0.0; 3];
-            for l in 0..3 {
-                cc[l] = 2.0 * sh * (half - th[l]).sin() / (sn[(l + 1) % 3] * sn[(l + 2) % 3]) - 1.0;
-            }
-            for l in 0..3 {
-                let (l1, l2) = ((l + 1) % 3, (l + 2) % 3);
-                let num = th[l] - cc[l1] * th[l2] - cc[l2] * th[l1];
-                row[t[l]] += 0.5 * num * sn[l] / (d[l] * det);
-            }
-        } else {
-            // h ∫ Γ_i / r⁴ = Γ_i(foot) S / (2h) - h/2 Σ_e (∇Γ_i · m_e) θ_e / R0_e, where
-            // S = Σ_e (P_e / R0_e) θ_e. Off the face the planar angles sign(P_e) θ⁰_e sum to
-            // zero, so S = Σ_e sign(P_e) (θ_e - θ⁰_e) - h² Σ_e sign(P_e) θ_e / (R0 (R0 + |P|)),
-            // each term O(h²) and formed without cancellation.
-            let r0 = [s.r0[fe[0]], s.r0[fe[1]], s.r0[fe[2]]];
-            let h2 = h * h;
-            let thin = {
-                // In-plane distance ρ from the foot to the face, bracketed cheaply: at least the
-                // largest edge-line violation, at most the distance to the nearest corner; the
-                // exact value only when the bracket straddles the threshold.
-                let lo = (-pe[0]).max(-pe[1]).max(-pe[2]);
-                let hi2 = (d[0] * d[0]).min(d[1] * d[1]).min(d[2] * d[2]) - h2;
-                if h2 < THIN_FACE * lo * lo {
-                    true
-                } else if h2 >= THIN_FACE * hi2 {
-                    false
-                } else {
-                    let (cp, _) = closest_point_triangle_bary(x, &t.map(|i| c.pos[i]));
-                    h2 < THIN_FACE * ((cp - x).length_squared() - h2)
-                }
-            };
-            let big_s = if !thin {
-                // Not thin: |S| is at least ~THIN_FACE times its terms, so the direct sum loses
-                // at most ~1e-12 of this face's part. (Near the face's boundary the split
-                // below would be ill-conditioned instead: the planar angles jump there.)
-                pe[0] / r0[0] * th[0] + pe[1] / r0[1] * th[1] + pe[2] / r0[2] * th[2]
-            } else {
-                let mut acc = 0.0;
-                for l in 0..3 {
-                    if pe[l] == 0.0 {
-                        continue;
-                    }
-                    let (l1, l2) = ((l + 1) % 3, (l + 2) % 3);
-                    let ap = pe[l].abs();
-                    let len = g.len[l];
-                    // Dot product of the edge ends seen from the foot, in the plane; then the
-                    // difference of the angles the edge subtends at x and at the foot, by the
-                    // tangent subtraction formula with its O(h²) numerator factored out.
-                    let d0 = v[l1].dot(v[l2]) - h2;
-                    let dtheta = (len * h2 * (d0 / (r0[l] + ap) - ap))
-                        .atan2((d0 + h2) * d0 + len * len * r0[l] * ap);
-                    acc += pe[l].signum() * (dtheta - h2 * th[l] / (r0[l] * (r0[l] + ap)));
-                }
-                acc
-            };
-            let k = [0, 1, 2].map(|l| th[l] / r0[l]);
-            for l in 0..3 {
-                let bary = pe[l] * g.len[l] / g.twice_area;
-                let mm = g.mm[l];
-                row[t[l]] += bary * big_s / (2.0 * h)
-                    - 0.5 * h * (mm[0] * k[0] + mm[1] * k[1] + mm[2] * k[2]);
-            }
+    for f in 0..c.tris.len() {
+        if let Some(om) = s.add_face(c, f, x, row) {
+            omega += om;
         }
     }
+    normalize_mvc_row(omega, allow_outside, row)
+}
+
+/// Checks the winding number `omega / 4π` of the point and scales its raw weights `row` to
+/// sum to one.
+fn normalize_mvc_row(omega: f64, allow_outside: bool, row: &mut [f64]) -> Result<(), PointIssue> {
     let winding = omega / FOUR_PI;
     if !winding.is_finite() {
         return Err(PointIssue::Bug("non-finite winding number"));
@@ -761,6 +693,187 @@ fn mvc_row(
         *w *= inv;
     }
     Ok(())
+}
+
+impl MvcScratch {
+    /// Keeps the vectors from `x` to the cage vertices and their lengths; when `x` is within
+    /// the tolerance of the cage, writes its weights (a vertex's indicator or the barycentric
+    /// coordinates on the nearest face) to `row` and says so.
+    fn snap_to_cage(&mut self, c: &Cage, x: DVec3, row: &mut [f64]) -> bool {
+        for (i, p) in c.pos.iter().enumerate() {
+            let v = *p - x;
+            let d = v.length();
+            if d <= c.tol {
+                row.fill(0.0);
+                row[i] = 1.0;
+                return true;
+            }
+            self.v[i] = v;
+            self.d[i] = d;
+        }
+        if let Some((f, bary)) = c.on_cage(x) {
+            row.fill(0.0);
+            for l in 0..3 {
+                row[c.tris[f][l]] += bary[l];
+            }
+            return true;
+        }
+        false
+    }
+
+    /// The per-edge terms, computed once for the two faces that share each edge.
+    fn edge_terms(&mut self, c: &Cage) {
+        for (e, &[a, b]) in c.edges.iter().enumerate() {
+            let cr = self.v[a].cross(self.v[b]).length();
+            self.theta[e] = cr.atan2(self.v[a].dot(self.v[b]));
+            self.sin_theta[e] = cr / (self.d[a] * self.d[b]);
+            self.r0[e] = cr / c.edge_len[e];
+        }
+    }
+
+    /// Adds face `f`'s part of the raw weights of `x` to `row`; its solid angle, or `None`
+    /// when `x` is in the face's plane (no solid angle, no weight).
+    fn add_face(&self, c: &Cage, f: usize, x: DVec3, row: &mut [f64]) -> Option<f64> {
+        let t = c.tris[f];
+        let g = &c.face[f];
+        let v = [self.v[t[0]], self.v[t[1]], self.v[t[2]]];
+        let d = [self.d[t[0]], self.d[t[1]], self.d[t[2]]];
+        let h = g.n.dot(v[0]);
+        if h.abs() <= c.tol {
+            // In the face's plane but off the face: no solid angle, no weight.
+            return None;
+        }
+        let om = solid_angle(&v, &d, h * g.twice_area);
+        let fe = c.face_edges[f];
+        let th = [self.theta[fe[0]], self.theta[fe[1]], self.theta[fe[2]]];
+        // Signed in-plane distances from the foot of x to the edge lines, positive inside.
+        let pe = [0, 1, 2].map(|l| v[(l + 1) % 3].dot(g.m[l]));
+        let sight = MvcFace {
+            t,
+            g,
+            fe,
+            v,
+            d,
+            h,
+            th,
+            pe,
+        };
+        if pe.iter().all(|&p| p >= 0.0) {
+            sight.add_foot_on_face(self, row);
+        } else {
+            sight.add_foot_off_face(self, c, x, row);
+        }
+        Some(om)
+    }
+}
+
+/// One cage face seen from the query point: what both expressions of its weights read.
+struct MvcFace<'a> {
+    /// Corners.
+    t: [usize; 3],
+    g: &'a FaceGeom,
+    /// Edges opposite the corners.
+    fe: [usize; 3],
+    /// Vectors from the point to the corners, and their lengths.
+    v: [DVec3; 3],
+    d: [f64; 3],
+    /// Signed distance of the face plane from the point.
+    h: f64,
+    /// Angles the edges subtend at the point.
+    th: [f64; 3],
+    /// Signed in-plane distances from the point's foot to the edge lines, positive inside.
+    pe: [f64; 3],
+}
+
+impl MvcFace<'_> {
+    /// The paper's expression, for a point whose foot lies on the face.
+    fn add_foot_on_face(&self, s: &MvcScratch, row: &mut [f64]) {
+        let (t, g, fe, d, h, th) = (self.t, self.g, self.fe, self.d, self.h, self.th);
+        // The paper's expression, halved to the integral's normalization (its weights are
+        // twice `∫ Γ_i / |p - x| du`; only the ratio matters, but the two branches must agree).
+        let sn = [s.sin_theta[fe[0]], s.sin_theta[fe[1]], s.sin_theta[fe[2]]];
+        let det = h * g.twice_area / (d[0] * d[1] * d[2]);
+        let half = 0.5 * (th[0] + th[1] + th[2]);
+        let sh = half.sin();
+        let mut cc = [0.0; 3];
+        for l in 0..3 {
+            cc[l] = 2.0 * sh * (half - th[l]).sin() / (sn[(l + 1) % 3] * sn[(l + 2) % 3]) - 1.0;
+        }
+        for l in 0..3 {
+            let (l1, l2) = ((l + 1) % 3, (l + 2) % 3);
+            let num = th[l] - cc[l1] * th[l2] - cc[l2] * th[l1];
+            row[t[l]] += 0.5 * num * sn[l] / (d[l] * det);
+        }
+    }
+
+    /// The expansion about the foot, for a point whose foot lies off the face (where the
+    /// spherical triangle can be arbitrarily thin and the paper's expression cancels).
+    fn add_foot_off_face(&self, s: &MvcScratch, c: &Cage, x: DVec3, row: &mut [f64]) {
+        let (t, g, fe, h, th, pe) = (self.t, self.g, self.fe, self.h, self.th, self.pe);
+        // h ∫ Γ_i / r⁴ = Γ_i(foot) S / (2h) - h/2 Σ_e (∇Γ_i · m_e) θ_e / R0_e, where
+        // S = Σ_e (P_e / R0_e) θ_e. Off the face the planar angles sign(P_e) θ⁰_e sum to
+        // zero, so S = Σ_e sign(P_e) (θ_e - θ⁰_e) - h² Σ_e sign(P_e) θ_e / (R0 (R0 + |P|)),
+        // each term O(h²) and formed without cancellation.
+        let r0 = [s.r0[fe[0]], s.r0[fe[1]], s.r0[fe[2]]];
+        let h2 = h * h;
+        let big_s = if !self.is_thin(c, x) {
+            // Not thin: |S| is at least ~THIN_FACE times its terms, so the direct sum loses
+            // at most ~1e-12 of this face's part. (Near the face's boundary the split
+            // below would be ill-conditioned instead: the planar angles jump there.)
+            pe[0] / r0[0] * th[0] + pe[1] / r0[1] * th[1] + pe[2] / r0[2] * th[2]
+        } else {
+            self.thin_sum(r0, h2)
+        };
+        let k = [0, 1, 2].map(|l| th[l] / r0[l]);
+        for l in 0..3 {
+            let bary = pe[l] * g.len[l] / g.twice_area;
+            let mm = g.mm[l];
+            row[t[l]] +=
+                bary * big_s / (2.0 * h) - 0.5 * h * (mm[0] * k[0] + mm[1] * k[1] + mm[2] * k[2]);
+        }
+    }
+
+    /// Whether the face is thin as seen from `x`: `h²` below `THIN_FACE` times the squared
+    /// in-plane distance from the foot to the face.
+    fn is_thin(&self, c: &Cage, x: DVec3) -> bool {
+        let (d, pe) = (self.d, self.pe);
+        let h2 = self.h * self.h;
+        // In-plane distance ρ from the foot to the face, bracketed cheaply: at least the
+        // largest edge-line violation, at most the distance to the nearest corner; the
+        // exact value only when the bracket straddles the threshold.
+        let lo = (-pe[0]).max(-pe[1]).max(-pe[2]);
+        let hi2 = (d[0] * d[0]).min(d[1] * d[1]).min(d[2] * d[2]) - h2;
+        if h2 < THIN_FACE * lo * lo {
+            true
+        } else if h2 >= THIN_FACE * hi2 {
+            false
+        } else {
+            let (cp, _) = closest_point_triangle_bary(x, &self.t.map(|i| c.pos[i]));
+            h2 < THIN_FACE * ((cp - x).length_squared() - h2)
+        }
+    }
+
+    /// S of a thin face, as the sum of the edges' `O(h²)` angle differences.
+    fn thin_sum(&self, r0: [f64; 3], h2: f64) -> f64 {
+        let (g, v, th, pe) = (self.g, self.v, self.th, self.pe);
+        let mut acc = 0.0;
+        for l in 0..3 {
+            if pe[l] == 0.0 {
+                continue;
+            }
+            let (l1, l2) = ((l + 1) % 3, (l + 2) % 3);
+            let ap = pe[l].abs();
+            let len = g.len[l];
+            // Dot product of the edge ends seen from the foot, in the plane; then the
+            // difference of the angles the edge subtends at x and at the foot, by the
+            // tangent subtraction formula with its O(h²) numerator factored out.
+            let d0 = v[l1].dot(v[l2]) - h2;
+            let dtheta = (len * h2 * (d0 / (r0[l] + ap) - ap))
+                .atan2((d0 + h2) * d0 + len * len * r0[l] * ap);
+            acc += pe[l].signum() * (dtheta - h2 * th[l] / (r0[l] * (r0[l] + ap)));
+        }
+        acc
+    }
 }
 
 impl MeanValueWeights {
@@ -968,20 +1081,50 @@ fn green_row(
     if !x.is_finite() {
         return Err(PointIssue::NonFinite);
     }
-    for (i, p) in c.pos.iter().enumerate() {
-        let v = *p - x;
-        let r = v.length();
-        if r <= c.tol {
+    s.corner_vectors(c, x)?;
+    for (e, &[a, b]) in c.edges.iter().enumerate() {
+        s.edge_terms(c, e, a, b);
+    }
+    phi.fill(0.0);
+    let mut omega = 0.0;
+    for f in 0..c.tris.len() {
+        omega += s.add_face(c, f, phi, psi);
+    }
+    let winding = omega / FOUR_PI;
+    if !winding.is_finite() {
+        return Err(PointIssue::Bug("non-finite winding number"));
+    }
+    if winding < 0.5 {
+        return Err(PointIssue::Outside);
+    }
+    if !(phi.iter().all(|w| w.is_finite()) && psi.iter().all(|w| w.is_finite())) {
+        return Err(PointIssue::Bug("non-finite Green coordinate"));
+    }
+    Ok(())
+}
+
+impl GreenScratch {
+    /// Keeps the vectors from `x` to the cage vertices and their lengths; an error when `x` is
+    /// within the tolerance of the cage, where Green coordinates are singular.
+    fn corner_vectors(&mut self, c: &Cage, x: DVec3) -> Result<(), PointIssue> {
+        for (i, p) in c.pos.iter().enumerate() {
+            let v = *p - x;
+            let r = v.length();
+            if r <= c.tol {
+                return Err(PointIssue::OnCage);
+            }
+            self.v[i] = v;
+            self.r[i] = r;
+        }
+        if c.on_cage(x).is_some() {
             return Err(PointIssue::OnCage);
         }
-        s.v[i] = v;
-        s.r[i] = r;
+        Ok(())
     }
-    if c.on_cage(x).is_some() {
-        return Err(PointIssue::OnCage);
-    }
-    for (e, &[a, b]) in c.edges.iter().enumerate() {
-        let (va, vb, ra, rb) = (s.v[a], s.v[b], s.r[a], s.r[b]);
+
+    /// The terms of edge `e` from corner `a` to corner `b`, shared by its two faces.
+    fn edge_terms(&mut self, c: &Cage, e: usize, a: usize, b: usize) {
+        let (va, vb, ra, rb) = (self.v[a], self.v[b], self.r[a], self.r[b]);
         let len = c.edge_len[e];
         // Everything about the edge is derived from one split of the corner vectors into
         // abscissae α, β along the edge and a common perpendicular part v⊥ (taken from the
@@ -1009,7 +1152,7 @@ fn green_row(
             len * len * rho2 / (ra * rb - ab)
         };
         let sum = ra + rb + len;
-        s.pot[e] = (sum * sum / (2.0 * q)).ln();
+        self.pot[e] = (sum * sum / (2.0 * q)).ln();
         // w = ra vb + rb va = (ra β + rb α) ê + (ra + rb) v⊥; the first coefficient cancels when
         // the foot of x is inside the edge, and equals ρ² (β² - α²) / (ra β - rb α) there.
         let coef = if alpha < 0.0 && beta > 0.0 {
@@ -1017,39 +1160,22 @@ fn green_row(
         } else {
             ra * beta + rb * alpha
         };
-        s.cross[e] = len * perp.cross(dir);
-        s.q[e] = q;
-        s.q_rel[e] = q / (ra * rb);
-        s.w[e] = coef * dir + (ra + rb) * perp;
+        self.cross[e] = len * perp.cross(dir);
+        self.q[e] = q;
+        self.q_rel[e] = q / (ra * rb);
+        self.w[e] = coef * dir + (ra + rb) * perp;
     }
-    phi.fill(0.0);
-    let mut omega = 0.0;
-    for (f, t) in c.tris.iter().enumerate() {
+
+    /// Adds face `f`'s part to the vertex coordinates `phi` and writes its face coordinate to
+    /// `psi`; the face's solid angle.
+    fn add_face(&self, c: &Cage, f: usize, phi: &mut [f64], psi: &mut [f64]) -> f64 {
+        let t = c.tris[f];
         let g = &c.face[f];
-        let v = [s.v[t[0]], s.v[t[1]], s.v[t[2]]];
-        let r = [s.r[t[0]], s.r[t[1]], s.r[t[2]]];
+        let v = [self.v[t[0]], self.v[t[1]], self.v[t[2]]];
+        let r = [self.r[t[0]], self.r[t[1]], self.r[t[2]]];
         let fe = c.face_edges[f];
-        let pot = [s.pot[fe[0]], s.pot[fe[1]], s.pot[fe[2]]];
-        // The solid angle (Van Oosterom and Strackee) written around the edge k the point sees
-        // most nearly end-on-opposite (smallest 1 + cos): det = (v_{k+1} x v_{k+2}) . v_k and
-        // denominator r_k q_k + v_k . w_k, from the edge quantities shared with the neighbour
-        // across edge k. Near an edge both faces then see the same rounded edge, so the errors
-        // of their solid angles cancel in the sum, which is what the coordinates need.
-        let mut k = 0;
-        for l in 1..3 {
-            if s.q_rel[fe[l]] < s.q_rel[fe[k]] {
-                k = l;
-            }
-        }
-        let e = fe[k];
-        let sign = if t[(k + 1) % 3] == c.edges[e][0] {
-            1.0
-        } else {
-            -1.0
-        };
-        let det = sign * s.cross[e].dot(v[k]);
-        let om = 2.0 * det.atan2(r[k] * s.q[e] + v[k].dot(s.w[e]));
-        omega += om;
+        let pot = [self.pot[fe[0]], self.pot[fe[1]], self.pot[fe[2]]];
+        let (om, det) = self.face_solid_angle(c, t, fe, v, r);
         let h = det / g.twice_area;
         let ha = h.abs();
         let mut psi_f = 0.0;
@@ -1073,18 +1199,40 @@ fn green_row(
             let grad_term = mm[0] * pot[0] + mm[1] * pot[1] + mm[2] * pot[2];
             phi[t[l]] += (bary[l] * om - h * grad_term) / FOUR_PI;
         }
+        om
     }
-    let winding = omega / FOUR_PI;
-    if !winding.is_finite() {
-        return Err(PointIssue::Bug("non-finite winding number"));
+
+    /// The solid angle of the face with corners `t`, edges `fe`, corner vectors `v` and their
+    /// lengths `r`, and the determinant `[v_0, v_1, v_2]` it was formed from.
+    fn face_solid_angle(
+        &self,
+        c: &Cage,
+        t: [usize; 3],
+        fe: [usize; 3],
+        v: [DVec3; 3],
+        r: [f64; 3],
+    ) -> (f64, f64) {
+        // The solid angle (Van Oosterom and Strackee) written around the edge k the point sees
+        // most nearly end-on-opposite (smallest 1 + cos): det = (v_{k+1} x v_{k+2}) . v_k and
+        // denominator r_k q_k + v_k . w_k, from the edge quantities shared with the neighbour
+        // across edge k. Near an edge both faces then see the same rounded edge, so the errors
+        // of their solid angles cancel in the sum, which is what the coordinates need.
+        let mut k = 0;
+        for l in 1..3 {
+            if self.q_rel[fe[l]] < self.q_rel[fe[k]] {
+                k = l;
+            }
+        }
+        let e = fe[k];
+        let sign = if t[(k + 1) % 3] == c.edges[e][0] {
+            1.0
+        } else {
+            -1.0
+        };
+        let det = sign * self.cross[e].dot(v[k]);
+        let om = 2.0 * det.atan2(r[k] * self.q[e] + v[k].dot(self.w[e]));
+        (om, det)
     }
-    if winding < 0.5 {
-        return Err(PointIssue::Outside);
-    }
-    if !(phi.iter().all(|w| w.is_finite()) && psi.iter().all(|w| w.is_finite())) {
-        return Err(PointIssue::Bug("non-finite Green coordinate"));
-    }
-    Ok(())
 }
 
 /// Stretch factors of Green coordinates for each face of `deformed` relative to `rest` (same
