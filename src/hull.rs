@@ -502,6 +502,22 @@ impl<'a> Quickhull<'a> {
     /// horizon to it and hands the orphaned conflict points to the new faces.
     fn insert(&mut self, apex: Conflict, f0: u32) -> Result<(), HullError> {
         let (p, p_pos) = (apex.q, apex.pos);
+        self.find_visible(&p_pos, f0)?;
+        self.cone_horizon(p, &p_pos)?;
+        self.link_cone()?;
+        self.hand_on_orphans(p);
+        for k in 0..self.new_faces.len() {
+            let nf = self.new_faces[k].0;
+            if self.faces[nf as usize].head != NONE {
+                self.work.push(nf);
+            }
+        }
+        Ok(())
+    }
+
+    /// Collects in `visible` the faces that `p_pos` sees, searched from `f0` across edges, and
+    /// in `horizon` the (visible face, edge) pairs whose neighbour it does not see.
+    fn find_visible(&mut self, p_pos: &[f64; 3], f0: u32) -> Result<(), HullError> {
         self.stamp = self.stamp.checked_add(1).ok_or(HullError::Bug {
             what: "insertion stamp overflow",
         })?;
@@ -524,7 +540,7 @@ impl<'a> Quickhull<'a> {
                     continue;
                 }
                 if g_not_vis != s {
-                    if self.faces[g as usize].plane.side(&p_pos) > 0.0 {
+                    if self.faces[g as usize].plane.side(p_pos) > 0.0 {
                         self.faces[g as usize].vis = s;
                         self.stack.push(g);
                         continue;
@@ -534,15 +550,19 @@ impl<'a> Quickhull<'a> {
                 self.horizon.push((f, i as u8));
             }
         }
+        Ok(())
+    }
 
-        // Cone each horizon edge u -> v (as oriented in its visible face) to p.
+    /// Makes a new face on each horizon edge u -> v (as oriented in its visible face) and point
+    /// `p`, linked to the face beyond the edge; they are listed in `new_faces`.
+    fn cone_horizon(&mut self, p: u32, p_pos: &[f64; 3]) -> Result<(), HullError> {
         for k in 0..self.horizon.len() {
             let (f, i) = self.horizon[k];
             let i = i as usize;
             let face = &self.faces[f as usize];
             let (u, v, g) = (face.v[i], face.v[(i + 1) % 3], face.nb[i]);
             let (pu, pv) = (face.plane.corners[i], face.plane.corners[(i + 1) % 3]);
-            let plane = self.plane(&pu, &pv, &p_pos);
+            let plane = self.plane(&pu, &pv, p_pos);
             let nf = self.alloc([u, v, p], plane);
             let gface = &mut self.faces[g as usize];
             let j = (0..3)
@@ -559,7 +579,12 @@ impl<'a> Quickhull<'a> {
             nface.flat = u8::from(flat);
             self.new_faces.push((nf, plane));
         }
-        // Link the cone: the face on u -> v meets the face on v -> w along v -> p.
+        Ok(())
+    }
+
+    /// Links the new faces to each other: the face on u -> v meets the face on v -> w along
+    /// v -> p.
+    fn link_cone(&mut self) -> Result<(), HullError> {
         self.starts.clear();
         self.starts.extend(
             self.new_faces
@@ -603,7 +628,12 @@ impl<'a> Quickhull<'a> {
             mface.nb[2] = nf;
             mface.flat |= flat << 2;
         }
+        Ok(())
+    }
 
+    /// Hands the conflict points of the visible faces (other than `p`, now added) to the first
+    /// new face each is above, and deletes the visible faces.
+    fn hand_on_orphans(&mut self, p: u32) {
         // Quickhull's lemma: a point above a deleted face that is above none of the new faces is
         // inside the new hull, so only the new faces need testing.
         for k in 0..self.visible.len() {
@@ -634,13 +664,6 @@ impl<'a> Quickhull<'a> {
             face.alive = false;
             self.free.push(f);
         }
-        for k in 0..self.new_faces.len() {
-            let nf = self.new_faces[k].0;
-            if self.faces[nf as usize].head != NONE {
-                self.work.push(nf);
-            }
-        }
-        Ok(())
     }
 
     /// Merges exactly coplanar neighbours into facets, keeps only the facet corners (the extreme
@@ -676,95 +699,55 @@ impl<'a> Quickhull<'a> {
         }
 
         let mut out_tris: Vec<[u32; 3]> = Vec::with_capacity(tris.len());
-        let mut done = vec![false; tris.len()];
-        let mut group: Vec<usize> = Vec::new();
-        let mut stack: Vec<usize> = Vec::new();
-        let mut succ: HashMap<u32, u32> = HashMap::new();
-        let mut ring: Vec<u32> = Vec::new();
+        let mut walk = FacetWalk {
+            tris: &tris,
+            nbs: &nbs,
+            flat: &flat,
+            done: vec![false; tris.len()],
+            group: Vec::new(),
+            stack: Vec::new(),
+            succ: HashMap::new(),
+            ring: Vec::new(),
+        };
         for t0 in 0..tris.len() {
             if flat[t0] == 0 {
                 out_tris.push(tris[t0]);
                 continue;
             }
-            if done[t0] {
+            if walk.done[t0] {
                 continue;
             }
-            group.clear();
-            done[t0] = true;
-            stack.push(t0);
-            while let Some(t) = stack.pop() {
-                group.push(t);
-                for (i, &g) in nbs[t].iter().enumerate() {
-                    let g = g as usize;
-                    if flat[t] & (1 << i) != 0 && !done[g] {
-                        done[g] = true;
-                        stack.push(g);
-                    }
-                }
-            }
-            // The facet is a triangulated convex polygon, so its boundary is one simple cycle.
-            succ.clear();
-            for &t in &group {
-                for i in 0..3 {
-                    if flat[t] & (1 << i) == 0
-                        && succ.insert(tris[t][i], tris[t][(i + 1) % 3]).is_some()
-                    {
-                        return Err(HullError::Bug {
-                            what: "facet boundary is not a simple cycle",
-                        });
-                    }
-                }
-            }
-            let Some(&start) = succ.keys().next() else {
-                return Err(HullError::Bug {
-                    what: "closed coplanar region without boundary",
-                });
-            };
-            ring.clear();
-            let mut u = start;
-            loop {
-                ring.push(u);
-                u = *succ.get(&u).ok_or(HullError::Bug {
-                    what: "facet boundary is not closed",
-                })?;
-                if u == start {
-                    break;
-                }
-                if ring.len() > succ.len() {
-                    return Err(HullError::Bug {
-                        what: "facet boundary does not return to its start",
-                    });
-                }
-            }
-            if ring.len() != succ.len() {
-                return Err(HullError::Bug {
-                    what: "facet boundary has several cycles",
-                });
-            }
-            // A boundary vertex collinear with its two boundary neighbours lies inside a hull
-            // edge; the corners of the convex polygon are exactly the others.
-            let r = ring.len();
-            let corners: Vec<u32> = (0..r)
-                .filter(|&k| {
-                    !collinear(
-                        self.p(ring[(k + r - 1) % r]),
-                        self.p(ring[k]),
-                        self.p(ring[(k + 1) % r]),
-                    )
-                })
-                .map(|k| ring[k])
-                .collect();
-            if corners.len() < 3 {
-                return Err(HullError::Bug {
-                    what: "facet has fewer than three corners",
-                });
-            }
+            walk.gather(t0);
+            walk.boundary()?;
+            let corners = self.facet_corners(&walk.ring)?;
             for k in 1..corners.len() - 1 {
                 out_tris.push([corners[0], corners[k], corners[k + 1]]);
             }
         }
 
         Ok(self.reindexed(out_tris))
+    }
+
+    /// The corners of the convex polygon with boundary `ring`: a boundary vertex collinear with
+    /// its two boundary neighbours lies inside a hull edge, the corners are exactly the others.
+    fn facet_corners(&self, ring: &[u32]) -> Result<Vec<u32>, HullError> {
+        let r = ring.len();
+        let corners: Vec<u32> = (0..r)
+            .filter(|&k| {
+                !collinear(
+                    self.p(ring[(k + r - 1) % r]),
+                    self.p(ring[k]),
+                    self.p(ring[(k + 1) % r]),
+                )
+            })
+            .map(|k| ring[k])
+            .collect();
+        if corners.len() < 3 {
+            return Err(HullError::Bug {
+                what: "facet has fewer than three corners",
+            });
+        }
+        Ok(corners)
     }
 
     /// The mesh on the used input points only, numbered in increasing input order.
@@ -787,6 +770,89 @@ impl<'a> Quickhull<'a> {
             positions,
             triangles: tris,
         }
+    }
+}
+
+/// The compacted live faces of a finished hull, and the scratch for walking its facets (maximal
+/// groups of exactly coplanar neighbours).
+struct FacetWalk<'t> {
+    tris: &'t [[u32; 3]],
+    nbs: &'t [[u32; 3]],
+    flat: &'t [u8],
+    /// Faces already put in a facet.
+    done: Vec<bool>,
+    /// The faces of the current facet.
+    group: Vec<usize>,
+    stack: Vec<usize>,
+    /// Boundary of the current facet: the vertex after each boundary vertex.
+    succ: HashMap<u32, u32>,
+    /// The boundary as one cycle of vertices.
+    ring: Vec<u32>,
+}
+
+impl FacetWalk<'_> {
+    /// Collects in `group` the facet of face `t0`, found across its flat edges.
+    fn gather(&mut self, t0: usize) {
+        self.group.clear();
+        self.done[t0] = true;
+        self.stack.push(t0);
+        while let Some(t) = self.stack.pop() {
+            self.group.push(t);
+            for (i, &g) in self.nbs[t].iter().enumerate() {
+                let g = g as usize;
+                if self.flat[t] & (1 << i) != 0 && !self.done[g] {
+                    self.done[g] = true;
+                    self.stack.push(g);
+                }
+            }
+        }
+    }
+
+    /// Puts the boundary of the facet in `group` into `ring`, as one cycle.
+    fn boundary(&mut self) -> Result<(), HullError> {
+        // The facet is a triangulated convex polygon, so its boundary is one simple cycle.
+        self.succ.clear();
+        for &t in &self.group {
+            for i in 0..3 {
+                if self.flat[t] & (1 << i) == 0
+                    && self
+                        .succ
+                        .insert(self.tris[t][i], self.tris[t][(i + 1) % 3])
+                        .is_some()
+                {
+                    return Err(HullError::Bug {
+                        what: "facet boundary is not a simple cycle",
+                    });
+                }
+            }
+        }
+        let Some(&start) = self.succ.keys().next() else {
+            return Err(HullError::Bug {
+                what: "closed coplanar region without boundary",
+            });
+        };
+        self.ring.clear();
+        let mut u = start;
+        loop {
+            self.ring.push(u);
+            u = *self.succ.get(&u).ok_or(HullError::Bug {
+                what: "facet boundary is not closed",
+            })?;
+            if u == start {
+                break;
+            }
+            if self.ring.len() > self.succ.len() {
+                return Err(HullError::Bug {
+                    what: "facet boundary does not return to its start",
+                });
+            }
+        }
+        if self.ring.len() != self.succ.len() {
+            return Err(HullError::Bug {
+                what: "facet boundary has several cycles",
+            });
+        }
+        Ok(())
     }
 }
 
