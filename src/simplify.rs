@@ -211,52 +211,70 @@ pub fn simplify(
     keep_going: &(dyn Fn(usize) -> bool + Sync),
     mut at_target: impl FnMut(usize, Vec<DVec3>, Vec<[u32; 3]>),
 ) -> Result<SimplifyStats, SimplifyError> {
-    let mut st = State::new(positions, triangles, index, margin);
-    let mut stats = SimplifyStats::default();
-    let mut heap: EdgeHeap = BinaryHeap::new();
-    for t in triangles {
-        for k in 0..3 {
-            let (u, v) = (t[k], t[(k + 1) % 3]);
-            if u < v {
-                st.push_edge(&mut heap, u, v);
-            }
-        }
-    }
+    let mut run = Collapses::new(positions, triangles, index, margin);
     let mut targets: Vec<usize> = targets.to_vec();
     targets.sort_unstable_by(|a, b| b.cmp(a));
-    // Whether a collapse was done since every edge was last pushed.
-    let mut progressed = true;
     for &target in &targets {
-        while st.alive > target {
-            let Some(Reverse((key, u, v, vu, vv, exact))) = heap.pop() else {
-                if progressed && st.reach < st.diagonal {
-                    // Nothing collapses within the reach: widen it and try every edge again.
-                    st.reach *= REACH_GROWTH;
-                    progressed = false;
-                    st.push_all(&mut heap);
-                    continue;
+        run.collapse_to(target, keep_going)?;
+        if !keep_going(run.st.alive) {
+            return Err(SimplifyError::Cancelled);
+        }
+        run.polish();
+        let (p, t) = run.st.compact();
+        at_target(target, p, t);
+    }
+    run.stats.vertices = run.st.alive;
+    Ok(run.stats)
+}
+
+/// The cage being simplified, with its queue of candidate edges.
+struct Collapses<'a> {
+    st: State<'a>,
+    heap: EdgeHeap,
+    stats: SimplifyStats,
+    /// Whether a collapse was done since every edge was last pushed.
+    progressed: bool,
+}
+
+impl<'a> Collapses<'a> {
+    /// The cage with every edge queued.
+    fn new(
+        positions: &[DVec3],
+        triangles: &[[u32; 3]],
+        index: &'a MeshIndex,
+        margin: f64,
+    ) -> Collapses<'a> {
+        let st = State::new(positions, triangles, index, margin);
+        let mut heap: EdgeHeap = BinaryHeap::new();
+        for t in triangles {
+            for k in 0..3 {
+                let (u, v) = (t[k], t[(k + 1) % 3]);
+                if u < v {
+                    st.push_edge(&mut heap, u, v);
                 }
-                if st.allow_outward {
-                    if st.reach < st.diagonal {
-                        st.reach *= REACH_GROWTH;
-                        progressed = false;
-                        st.push_all(&mut heap);
-                        continue;
-                    }
-                    return Err(SimplifyError::Stuck {
-                        reached: st.alive,
-                        target,
-                    });
-                }
-                // Nothing collapses on the surface any more: allow outward positions and
-                // try every edge again.
-                st.allow_outward = true;
-                // New candidates: what the tests refused may pass now.
-                st.refused.clear();
-                st.push_all(&mut heap);
+            }
+        }
+        Collapses {
+            st,
+            heap,
+            stats: SimplifyStats::default(),
+            progressed: true,
+        }
+    }
+
+    /// Collapses edges, cheapest first, until at most `target` vertices are left.
+    fn collapse_to(
+        &mut self,
+        target: usize,
+        keep_going: &(dyn Fn(usize) -> bool + Sync),
+    ) -> Result<(), SimplifyError> {
+        while self.st.alive > target {
+            let Some(Reverse((key, u, v, vu, vv, exact))) = self.heap.pop() else {
+                self.widen(target)?;
                 continue;
             };
             let (u, v) = (u as usize, v as usize);
+            let st = &self.st;
             if !st.vertex_alive[u]
                 || !st.vertex_alive[v]
                 || st.version[u] != vu
@@ -267,39 +285,81 @@ pub fn simplify(
             if !exact {
                 // The key left out the distance to the mesh, so it is a lower bound: settle
                 // the true cost now, and go on only if it still comes first.
-                let cost = f64::from_bits(key) + st.distance_cost(u, v);
+                let cost = f64::from_bits(key) + self.st.distance_cost(u, v);
                 let bits = cost.max(0.0).to_bits();
-                if heap.peek().is_some_and(|Reverse(e)| e.0 < bits) {
-                    heap.push(Reverse((bits, u as u32, v as u32, vu, vv, true)));
+                if self.heap.peek().is_some_and(|Reverse(e)| e.0 < bits) {
+                    self.heap
+                        .push(Reverse((bits, u as u32, v as u32, vu, vv, true)));
                     continue;
                 }
             }
-            match st.try_collapse(u, v) {
+            match self.st.try_collapse(u, v) {
                 Some(keep) => {
-                    stats.collapses += 1;
-                    progressed = true;
-                    if stats.collapses % 64 == 0 && !keep_going(st.alive) {
+                    self.stats.collapses += 1;
+                    self.progressed = true;
+                    if self.stats.collapses.is_multiple_of(64) && !keep_going(self.st.alive) {
                         return Err(SimplifyError::Cancelled);
                     }
-                    // Costs changed on the edges of the merged vertex, and the refusals of the
-                    // edges one ring out may no longer hold.
-                    let ring = st.neighbours(keep);
-                    for &w in &ring {
-                        st.push_edge(&mut heap, keep as u32, w);
-                    }
-                    for &w in &ring {
-                        st.version[w as usize] += 1;
-                        for x in st.neighbours(w as usize) {
-                            st.push_edge(&mut heap, w, x);
-                        }
-                    }
+                    self.requeue_around(keep);
                 }
-                None => stats.refused += 1,
+                None => self.stats.refused += 1,
             }
         }
-        if !keep_going(st.alive) {
-            return Err(SimplifyError::Cancelled);
+        Ok(())
+    }
+
+    /// With the queue empty short of `target`: widens the reach, or allows outward positions,
+    /// and queues every edge again; an error when neither is left to try.
+    fn widen(&mut self, target: usize) -> Result<(), SimplifyError> {
+        let st = &mut self.st;
+        if self.progressed && st.reach < st.diagonal {
+            // Nothing collapses within the reach: widen it and try every edge again.
+            st.reach *= REACH_GROWTH;
+            self.progressed = false;
+            st.push_all(&mut self.heap);
+            return Ok(());
         }
+        if st.allow_outward {
+            if st.reach < st.diagonal {
+                st.reach *= REACH_GROWTH;
+                self.progressed = false;
+                st.push_all(&mut self.heap);
+                return Ok(());
+            }
+            return Err(SimplifyError::Stuck {
+                reached: st.alive,
+                target,
+            });
+        }
+        // Nothing collapses on the surface any more: allow outward positions and
+        // try every edge again.
+        st.allow_outward = true;
+        // New candidates: what the tests refused may pass now.
+        st.refused.clear();
+        st.push_all(&mut self.heap);
+        Ok(())
+    }
+
+    /// Queues again the edges whose cost or refusal a collapse onto `keep` may have changed.
+    fn requeue_around(&mut self, keep: usize) {
+        // Costs changed on the edges of the merged vertex, and the refusals of the
+        // edges one ring out may no longer hold.
+        let st = &mut self.st;
+        let ring = st.neighbours(keep);
+        for &w in &ring {
+            st.push_edge(&mut self.heap, keep as u32, w);
+        }
+        for &w in &ring {
+            st.version[w as usize] += 1;
+            for x in st.neighbours(w as usize) {
+                st.push_edge(&mut self.heap, w, x);
+            }
+        }
+    }
+
+    /// Moves the vertices of the cage at a target to lower its volume.
+    fn polish(&mut self) {
+        let (st, stats) = (&mut self.st, &mut self.stats);
         stats.moves += st.tighten(TIGHTEN_PASSES);
         // Relaxing evens out the triangles, which frees moves the tightening could not make.
         for _ in 0..RELAX_ROUNDS {
@@ -314,11 +374,7 @@ pub fn simplify(
         for _ in 0..DESCENT_ROUNDS {
             stats.moves += st.descend(DESCENT_STEPS) + st.tighten(1);
         }
-        let (p, t) = st.compact();
-        at_target(target, p, t);
     }
-    stats.vertices = st.alive;
-    Ok(stats)
 }
 
 impl<'a> State<'a> {
@@ -857,39 +913,81 @@ impl<'a> State<'a> {
     /// Flips edge (`a`, `b`) of face `f` when that lowers the volume and the two new faces pass
     /// the tests of a collapse.
     fn try_flip(&mut self, f: u32, a: u32, b: u32) -> bool {
-        let Some(&g) = self.vertex_faces[a as usize]
-            .iter()
-            .find(|&&g| g != f && self.tris[g as usize].contains(&b))
-        else {
-            return false;
-        };
-        let third = |t: [u32; 3]| t.into_iter().find(|&x| x != a && x != b);
-        let (Some(c), Some(d)) = (third(self.tris[f as usize]), third(self.tris[g as usize]))
-        else {
+        let Some((g, c, d)) = self.flip_partners(f, a, b) else {
             return false;
         };
         // f is (a, b, c) up to rotation, g is (b, a, d); the flip gives (a, d, c) and (d, b, c).
+        let (nf, ng) = ([a, d, c], [d, b, c]);
+        if self.flip_gain_too_small(f, g, nf, ng, [a, b, c, d]) || !self.flip_is_safe(f, g, nf, ng)
+        {
+            return false;
+        }
+        let mut changed = [f, g];
+        changed.sort_unstable();
+        self.tris[f as usize] = nf;
+        self.tris[g as usize] = ng;
+        self.vertex_faces[a as usize].retain(|&h| h != g);
+        self.vertex_faces[b as usize].retain(|&h| h != f);
+        for (v, h) in [(c, g), (d, f)] {
+            let vf = &mut self.vertex_faces[v as usize];
+            vf.push(h);
+            vf.sort_unstable();
+        }
+        for h in changed {
+            self.refresh_face(h);
+        }
+        true
+    }
+
+    /// The face `g` across edge (`a`, `b`) of face `f`, and the corners `c` of `f` and `d` of
+    /// `g` off the edge, when the flip keeps the valences in bounds and makes no double edge.
+    fn flip_partners(&self, f: u32, a: u32, b: u32) -> Option<(u32, u32, u32)> {
+        let &g = self.vertex_faces[a as usize]
+            .iter()
+            .find(|&&g| g != f && self.tris[g as usize].contains(&b))?;
+        let third = |t: [u32; 3]| t.into_iter().find(|&x| x != a && x != b);
+        let (Some(c), Some(d)) = (third(self.tris[f as usize]), third(self.tris[g as usize]))
+        else {
+            return None;
+        };
         if self.vertex_faces[a as usize].len() <= 3
             || self.vertex_faces[b as usize].len() <= 3
             || self.neighbours(c as usize).contains(&d)
             || self.vertex_faces[c as usize].len() >= MAX_VALENCE
             || self.vertex_faces[d as usize].len() >= MAX_VALENCE
         {
-            return false;
+            return None;
         }
+        Some((g, c, d))
+    }
+
+    /// Whether faces `nf` and `ng` in place of `f` and `g` (on the corners `abcd`) fail to
+    /// lower the volume by more than the rounding of the sums.
+    fn flip_gain_too_small(
+        &self,
+        f: u32,
+        g: u32,
+        nf: [u32; 3],
+        ng: [u32; 3],
+        abcd: [u32; 4],
+    ) -> bool {
         let p = |i: u32| self.pos[i as usize];
         let vol = |t: [u32; 3]| p(t[0]).dot(p(t[1]).cross(p(t[2])));
-        let (nf, ng) = ([a, d, c], [d, b, c]);
         let before = vol(self.tris[f as usize]) + vol(self.tris[g as usize]);
         let after = vol(nf) + vol(ng);
-        let scale = [a, b, c, d]
+        let scale = abcd
             .map(|i| p(i).length())
             .iter()
             .fold(0.0f64, |m, &l| m.max(l));
         // Only a real decrease, well above the rounding of the sums.
-        if before - after <= 1e-9 * scale * scale * scale {
-            return false;
-        }
+        before - after <= 1e-9 * scale * scale * scale
+    }
+
+    /// Whether faces `nf` and `ng` may replace `f` and `g`: the swept box holds no
+    /// representative point, neither is flipped nor a sliver, both keep the margin, and they
+    /// meet no other live face nor each other.
+    fn flip_is_safe(&self, f: u32, g: u32, nf: [u32; 3], ng: [u32; 3]) -> bool {
+        let p = |i: u32| self.pos[i as usize];
         let old_f: Tri = self.tris[f as usize].map(p);
         let old_g: Tri = self.tris[g as usize].map(p);
         let n0 = (old_f[1] - old_f[0]).cross(old_f[2] - old_f[0])
@@ -927,22 +1025,7 @@ impl<'a> State<'a> {
                 return false;
             }
         }
-        if faces_meet_with(news[0].0, &news[0].1, news[1].0, &news[1].1) {
-            return false;
-        }
-        self.tris[f as usize] = nf;
-        self.tris[g as usize] = ng;
-        self.vertex_faces[a as usize].retain(|&h| h != g);
-        self.vertex_faces[b as usize].retain(|&h| h != f);
-        for (v, h) in [(c, g), (d, f)] {
-            let vf = &mut self.vertex_faces[v as usize];
-            vf.push(h);
-            vf.sort_unstable();
-        }
-        for h in changed {
-            self.refresh_face(h);
-        }
-        true
+        !faces_meet_with(news[0].0, &news[0].1, news[1].0, &news[1].1)
     }
 
     /// Twice the area vector of `faces` (the sum of their corners' cross products): the
