@@ -33,7 +33,7 @@
 
 use super::sparse::{RowBuilder, SparseMatrix};
 use super::topology::Topology;
-use super::{ControlMesh, SubdivError};
+use super::{ControlMesh, LimitStencils, SubdivError};
 use crate::geom::bvh::Bvh;
 use crate::geom::predicates::{closest_point_triangle, point_triangle_distance2, tri_aabb, Tri};
 use crate::mesh::MeshIndex;
@@ -246,17 +246,7 @@ pub fn fit(
     check_options(opts)?;
     let (center, scale) = frame(mesh)?;
     control.validate()?;
-    // Refuse before allocating what cannot be indexed: the finest triangulation has this many
-    // faces.
-    let steps = opts.levels + opts.sample_levels + opts.measure_levels;
-    let finest = u32::try_from(steps)
-        .ok()
-        .and_then(|k| 4usize.checked_pow(k))
-        .and_then(|f| f.checked_mul(2 * control.face_count()))
-        .filter(|&f| f < u32::MAX as usize);
-    if finest.is_none() {
-        return Err(SubdivError::TooLarge(usize::MAX));
-    }
+    check_size(control, opts)?;
     let to_unit = |p: &[f64; 3]| ((DVec3::from(*p) - center) * scale).to_array();
     let unit_mesh = TriMesh::new(
         mesh.positions.iter().map(to_unit).collect(),
@@ -270,37 +260,16 @@ pub fn fit(
     seconds.setup += start.elapsed().as_secs_f64();
 
     let mut iterations = Vec::new();
-    let mut final_state = None;
-    for level in 0..=opts.levels {
-        if level > 0 {
-            current = current.subdivide(1)?;
-        }
-        if level < opts.levels && !opts.coarse_first {
-            continue;
-        }
-        let (state, fitted) = fit_level(
-            &current,
-            level,
-            &targets,
-            opts,
-            start,
-            &mut seconds,
-            &mut iterations,
-        )?;
-        *current.positions_mut() = fitted;
-        final_state = Some(state);
-    }
-    let best = final_state.ok_or(SubdivError::Bug { level: opts.levels })?;
+    let best = fit_levels(
+        &mut current,
+        &targets,
+        opts,
+        start,
+        &mut seconds,
+        &mut iterations,
+    )?;
     let t = Instant::now();
-    let (unit_surface, errors) = if opts.measure_levels == 0 {
-        (TriMesh::new(best.points, best.triangles), best.errors)
-    } else {
-        let fine = current.limit_surface(opts.sample_levels + opts.measure_levels)?;
-        let points: Vec<DVec3> = fine.positions.iter().map(|&p| p.into()).collect();
-        let index = SurfaceIndex::new(&points, fine.triangles.clone());
-        let errors = correspond(&points, &index, &targets, &mut Vec::new(), &mut Vec::new());
-        (fine, errors)
-    };
+    let (unit_surface, errors) = final_surface(best, &current, &targets, opts)?;
     seconds.correspondences += t.elapsed().as_secs_f64();
     let to_world = |p: &[f64; 3]| (DVec3::from(*p) / scale + center).to_array();
     for p in current.positions_mut().iter_mut() {
@@ -321,6 +290,66 @@ pub fn fit(
         mesh_to_surface_max: errors.mesh_to_surface_max,
         scale,
         seconds,
+    })
+}
+
+/// Refuses before allocating what cannot be indexed: the finest triangulation has this many
+/// faces.
+fn check_size(control: &ControlMesh, opts: &FitOptions) -> Result<(), SubdivError> {
+    let steps = opts.levels + opts.sample_levels + opts.measure_levels;
+    let finest = u32::try_from(steps)
+        .ok()
+        .and_then(|k| 4usize.checked_pow(k))
+        .and_then(|f| f.checked_mul(2 * control.face_count()))
+        .filter(|&f| f < u32::MAX as usize);
+    if finest.is_none() {
+        return Err(SubdivError::TooLarge(usize::MAX));
+    }
+    Ok(())
+}
+
+/// Refines `current` level by level, fitting the levels the options ask for (every level, or
+/// only the last); `current` ends as the fitted finest control mesh. The state of the last
+/// fitted level.
+fn fit_levels(
+    current: &mut ControlMesh,
+    targets: &Targets,
+    opts: &FitOptions,
+    start: Instant,
+    seconds: &mut FitTimings,
+    iterations: &mut Vec<FitIteration>,
+) -> Result<State, SubdivError> {
+    let mut final_state = None;
+    for level in 0..=opts.levels {
+        if level > 0 {
+            *current = current.subdivide(1)?;
+        }
+        if level < opts.levels && !opts.coarse_first {
+            continue;
+        }
+        let (state, fitted) = fit_level(current, level, targets, opts, start, seconds, iterations)?;
+        *current.positions_mut() = fitted;
+        final_state = Some(state);
+    }
+    final_state.ok_or(SubdivError::Bug { level: opts.levels })
+}
+
+/// The surface the final errors are measured on and those errors: the last level's samples,
+/// or a finer triangulation of the fitted `current` when `measure_levels` asks for one.
+fn final_surface(
+    best: State,
+    current: &ControlMesh,
+    targets: &Targets,
+    opts: &FitOptions,
+) -> Result<(TriMesh, Errors), SubdivError> {
+    Ok(if opts.measure_levels == 0 {
+        (TriMesh::new(best.points, best.triangles), best.errors)
+    } else {
+        let fine = current.limit_surface(opts.sample_levels + opts.measure_levels)?;
+        let points: Vec<DVec3> = fine.positions.iter().map(|&p| p.into()).collect();
+        let index = SurfaceIndex::new(&points, fine.triangles.clone());
+        let errors = correspond(&points, &index, targets, &mut Vec::new(), &mut Vec::new());
+        (fine, errors)
     })
 }
 
@@ -556,26 +585,9 @@ fn fit_level(
     log: &mut Vec<FitIteration>,
 ) -> Result<(State, Vec<[f64; 3]>), SubdivError> {
     let t0 = Instant::now();
-    let stencils = control.limit_stencils(opts.sample_levels)?;
-    let a = &stencils.matrix;
-    let at = a.transpose();
-    let nc = control.positions().len();
-    let laplacian = uniform_laplacian(control)?;
-    let lt = laplacian.transpose();
-    let wa = 1.0 / a.rows() as f64;
-    let wb = if targets.pulling.is_empty() {
-        0.0
-    } else {
-        1.0 / targets.pulling.len() as f64
-    };
-    let wl = opts.smoothness / nc as f64;
-    let mut system = Normal::new(nc, a, &stencils.triangles, &stencils.parents, &laplacian);
-    system.set_fixed(a, wa, &laplacian, wl);
-    let symbolic = SymbolicLlt::try_new(system.symbolic(), Side::Lower)
-        .map_err(|_| SubdivError::Bug { level })?;
+    let mut ls = LevelSystem::new(control, level, targets, opts)?;
     seconds.setup += t0.elapsed().as_secs_f64();
 
-    let metric = Metric(opts.tangential_weight);
     let mut v: Vec<DVec3> = control.positions().iter().map(|&p| p.into()).collect();
     let mut best: Option<(State, Vec<DVec3>)> = None;
     let (mut best_max, mut best_rms) = (f64::INFINITY, f64::INFINITY);
@@ -584,13 +596,13 @@ fn fit_level(
     let mut surface: Option<SurfaceIndex> = None;
     for iteration in 0..=opts.iterations {
         let t1 = Instant::now();
-        let points = a.apply_vec(&v);
+        let points = ls.stencils.matrix.apply_vec(&v);
         let index = match surface.as_mut() {
             Some(s) => {
                 s.update(&points);
                 s
             }
-            None => surface.insert(SurfaceIndex::new(&points, stencils.triangles.clone())),
+            None => surface.insert(SurfaceIndex::new(&points, ls.stencils.triangles.clone())),
         };
         let errors = correspond(&points, index, targets, &mut on_mesh, &mut on_surface);
         seconds.correspondences += t1.elapsed().as_secs_f64();
@@ -620,24 +632,95 @@ fn fit_level(
         }
 
         let t2 = Instant::now();
-        // The mesh points' foot stencils and the weighted, metric-scaled targets.
-        let mut feet = RowBuilder::new(nc, targets.pulling.len());
-        let mut foot_normals = Vec::with_capacity(targets.pulling.len());
-        system.reset_to_fixed();
-        for &k in &targets.pulling {
-            let hit = &on_surface[k];
-            let tri = &stencils.triangles[hit.tri as usize];
-            combine(
-                a,
-                tri,
-                barycentric(hit.point, &index.tris[hit.tri as usize]),
-                &mut row,
-            );
-            system.add_outer(&row, wb);
-            feet.push_row(&mut row);
-            foot_normals.push(hit.normal);
-        }
-        let b = feet.finish();
+        v = ls.solve(index, &on_mesh, &on_surface, &mut row, v)?;
+        seconds.solve += t2.elapsed().as_secs_f64();
+    }
+    let (mut state, fitted) = best.ok_or(SubdivError::Bug { level })?;
+    state.triangles = ls.stencils.triangles;
+    Ok((state, fitted.iter().map(|p| p.to_array()).collect()))
+}
+
+/// What one level's fit keeps across its iterations: the sample stencils, the Laplacian, the
+/// weights of the three terms and the normal matrix with its symbolic factorization.
+struct LevelSystem<'a> {
+    level: usize,
+    targets: &'a Targets,
+    stencils: LimitStencils,
+    /// The transpose of `stencils.matrix`.
+    at: SparseMatrix,
+    /// Number of control points.
+    nc: usize,
+    laplacian: SparseMatrix,
+    lt: SparseMatrix,
+    /// Weights of the sample, mesh-point and smoothness terms.
+    wa: f64,
+    wb: f64,
+    wl: f64,
+    system: Normal,
+    symbolic: SymbolicLlt<u32>,
+    metric: Metric,
+}
+
+impl<'a> LevelSystem<'a> {
+    /// The matrices of `control`'s level and the symbolic factorization of its normal matrix.
+    fn new(
+        control: &ControlMesh,
+        level: usize,
+        targets: &'a Targets,
+        opts: &FitOptions,
+    ) -> Result<LevelSystem<'a>, SubdivError> {
+        let stencils = control.limit_stencils(opts.sample_levels)?;
+        let a = &stencils.matrix;
+        let at = a.transpose();
+        let nc = control.positions().len();
+        let laplacian = uniform_laplacian(control)?;
+        let lt = laplacian.transpose();
+        let wa = 1.0 / a.rows() as f64;
+        let wb = if targets.pulling.is_empty() {
+            0.0
+        } else {
+            1.0 / targets.pulling.len() as f64
+        };
+        let wl = opts.smoothness / nc as f64;
+        let mut system = Normal::new(nc, a, &stencils.triangles, &stencils.parents, &laplacian);
+        system.set_fixed(a, wa, &laplacian, wl);
+        let symbolic = SymbolicLlt::try_new(system.symbolic(), Side::Lower)
+            .map_err(|_| SubdivError::Bug { level })?;
+        Ok(LevelSystem {
+            level,
+            targets,
+            stencils,
+            at,
+            nc,
+            laplacian,
+            lt,
+            wa,
+            wb,
+            wl,
+            system,
+            symbolic,
+            metric: Metric(opts.tangential_weight),
+        })
+    }
+
+    /// One solve: the control points that best fit the correspondences `on_mesh` (of the
+    /// samples) and `on_surface` (of the mesh points, on the surface `index`), from `v`.
+    fn solve(
+        &mut self,
+        index: &SurfaceIndex,
+        on_mesh: &[Hit],
+        on_surface: &[Hit],
+        row: &mut Vec<(u32, f64)>,
+        v: Vec<DVec3>,
+    ) -> Result<Vec<DVec3>, SubdivError> {
+        let (b, foot_normals) = self.pull_feet(index, on_surface, row);
+        let (a, targets, metric, wa, wb) = (
+            &self.stencils.matrix,
+            self.targets,
+            self.metric,
+            self.wa,
+            self.wb,
+        );
         let bt = b.transpose();
         let sample_targets: Vec<DVec3> = on_mesh
             .iter()
@@ -649,38 +732,68 @@ fn fit_level(
             .zip(&foot_normals)
             .map(|(&k, &n)| metric.apply(n, targets.points[k]) * wb)
             .collect();
-        let rhs: Vec<DVec3> = at
+        let rhs: Vec<DVec3> = self
+            .at
             .apply_vec(&sample_targets)
             .into_iter()
             .zip(bt.apply_vec(&mesh_targets))
             .map(|(x, y)| x + y)
             .collect();
-        let llt = Llt::try_new_with_symbolic(symbolic.clone(), system.matrix(), Side::Lower)
-            .map_err(|_| SubdivError::Singular { level })?;
+        let level = self.level;
+        let llt =
+            Llt::try_new_with_symbolic(self.symbolic.clone(), self.system.matrix(), Side::Lower)
+                .map_err(|_| SubdivError::Singular { level })?;
         let sample_normals: Vec<DVec3> = on_mesh.iter().map(|h| h.normal).collect();
         let op = Coupled {
             a,
-            at: &at,
+            at: &self.at,
             wa,
             sample_normals: &sample_normals,
             b: &b,
             bt: &bt,
             wb,
             foot_normals: &foot_normals,
-            l: &laplacian,
-            lt: &lt,
-            wl,
+            l: &self.laplacian,
+            lt: &self.lt,
+            wl: self.wl,
             metric,
         };
-        v = pcg(&op, &llt, &rhs, v);
+        let v = pcg(&op, &llt, &rhs, v);
         if v.iter().any(|p| !p.is_finite()) {
             return Err(SubdivError::Singular { level });
         }
-        seconds.solve += t2.elapsed().as_secs_f64();
+        Ok(v)
     }
-    let (mut state, fitted) = best.ok_or(SubdivError::Bug { level })?;
-    state.triangles = stencils.triangles;
-    Ok((state, fitted.iter().map(|p| p.to_array()).collect()))
+
+    /// The mesh points' foot stencils `B` (rows of the stencils at their nearest surface
+    /// points) and the surface normals there; adds their outer products to the normal matrix,
+    /// reset to its fixed part first.
+    fn pull_feet(
+        &mut self,
+        index: &SurfaceIndex,
+        on_surface: &[Hit],
+        row: &mut Vec<(u32, f64)>,
+    ) -> (SparseMatrix, Vec<DVec3>) {
+        let a = &self.stencils.matrix;
+        let pulling = &self.targets.pulling;
+        let mut feet = RowBuilder::new(self.nc, pulling.len());
+        let mut foot_normals = Vec::with_capacity(pulling.len());
+        self.system.reset_to_fixed();
+        for &k in pulling {
+            let hit = &on_surface[k];
+            let tri = &self.stencils.triangles[hit.tri as usize];
+            combine(
+                a,
+                tri,
+                barycentric(hit.point, &index.tris[hit.tri as usize]),
+                row,
+            );
+            self.system.add_outer(row, self.wb);
+            feet.push_row(row);
+            foot_normals.push(hit.normal);
+        }
+        (feet.finish(), foot_normals)
+    }
 }
 
 /// The squared-distance metric `alpha I + (1 - alpha) n n^T` of one correspondence.

@@ -35,55 +35,12 @@ pub(crate) struct Topology {
 impl Topology {
     /// Builds and checks the connectivity of `faces` over `n` vertices.
     pub fn new<const N: usize>(faces: &[[u32; N]], n: usize) -> Result<Topology, SubdivError> {
-        if faces.is_empty() {
-            return Err(SubdivError::NoFaces);
-        }
-        for (f, face) in faces.iter().enumerate() {
-            for (i, &v) in face.iter().enumerate() {
-                if v as usize >= n {
-                    return Err(SubdivError::VertexOutOfRange {
-                        face: f,
-                        vertex: v,
-                        count: n,
-                    });
-                }
-                if face[..i].contains(&v) {
-                    return Err(SubdivError::DegenerateFace(f));
-                }
-            }
-        }
-        let mut index: HashMap<u64, u32> = HashMap::with_capacity(faces.len() * N / 2 + 1);
-        let mut edges: Vec<[u32; 2]> = Vec::with_capacity(faces.len() * N / 2 + 1);
-        let mut edge_faces: Vec<[u32; 2]> = Vec::with_capacity(edges.capacity());
-        let mut face_edges = Vec::with_capacity(faces.len() * N);
-        for (f, face) in faces.iter().enumerate() {
-            for i in 0..N {
-                let (a, b) = (face[i], face[(i + 1) % N]);
-                let key = (u64::from(a.min(b)) << 32) | u64::from(a.max(b));
-                let e = *index.entry(key).or_insert_with(|| {
-                    edges.push([a, b]);
-                    edge_faces.push([f as u32, NONE]);
-                    (edges.len() - 1) as u32
-                });
-                let slot = &mut edge_faces[e as usize];
-                if slot[0] != f as u32 {
-                    if slot[1] != NONE {
-                        return Err(SubdivError::NonManifoldEdge {
-                            a: a.min(b),
-                            b: a.max(b),
-                        });
-                    }
-                    if edges[e as usize] == [a, b] {
-                        return Err(SubdivError::InconsistentOrientation {
-                            a: a.min(b),
-                            b: a.max(b),
-                        });
-                    }
-                    slot[1] = f as u32;
-                }
-                face_edges.push(e);
-            }
-        }
+        check_corners(faces, n)?;
+        let EdgeTable {
+            edges,
+            edge_faces,
+            face_edges,
+        } = EdgeTable::new(faces)?;
         let (nbr_ptr, nbrs) = csr(n, edges.iter().flat_map(|&[a, b]| [(a, b), (b, a)]));
         let (vface_ptr, vfaces) = csr(
             n,
@@ -168,5 +125,78 @@ impl Topology {
             }
         }
         Ok(())
+    }
+}
+
+/// Refuses an empty face list, a corner out of range and a face with a repeated corner.
+fn check_corners<const N: usize>(faces: &[[u32; N]], n: usize) -> Result<(), SubdivError> {
+    if faces.is_empty() {
+        return Err(SubdivError::NoFaces);
+    }
+    for (f, face) in faces.iter().enumerate() {
+        for (i, &v) in face.iter().enumerate() {
+            if v as usize >= n {
+                return Err(SubdivError::VertexOutOfRange {
+                    face: f,
+                    vertex: v,
+                    count: n,
+                });
+            }
+            if face[..i].contains(&v) {
+                return Err(SubdivError::DegenerateFace(f));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The unique edges of a face list and their faces, as in [`Topology`].
+struct EdgeTable {
+    edges: Vec<[u32; 2]>,
+    edge_faces: Vec<[u32; 2]>,
+    face_edges: Vec<u32>,
+}
+
+impl EdgeTable {
+    /// Numbers the edges of `faces` in order of first appearance; refuses an edge on more than
+    /// two faces or used twice in the same direction.
+    fn new<const N: usize>(faces: &[[u32; N]]) -> Result<EdgeTable, SubdivError> {
+        let mut index: HashMap<u64, u32> = HashMap::with_capacity(faces.len() * N / 2 + 1);
+        let mut edges: Vec<[u32; 2]> = Vec::with_capacity(faces.len() * N / 2 + 1);
+        let mut edge_faces: Vec<[u32; 2]> = Vec::with_capacity(edges.capacity());
+        let mut face_edges = Vec::with_capacity(faces.len() * N);
+        for (f, face) in faces.iter().enumerate() {
+            for i in 0..N {
+                let (a, b) = (face[i], face[(i + 1) % N]);
+                let key = (u64::from(a.min(b)) << 32) | u64::from(a.max(b));
+                let e = *index.entry(key).or_insert_with(|| {
+                    edges.push([a, b]);
+                    edge_faces.push([f as u32, NONE]);
+                    (edges.len() - 1) as u32
+                });
+                let slot = &mut edge_faces[e as usize];
+                if slot[0] != f as u32 {
+                    if slot[1] != NONE {
+                        return Err(SubdivError::NonManifoldEdge {
+                            a: a.min(b),
+                            b: a.max(b),
+                        });
+                    }
+                    if edges[e as usize] == [a, b] {
+                        return Err(SubdivError::InconsistentOrientation {
+                            a: a.min(b),
+                            b: a.max(b),
+                        });
+                    }
+                    slot[1] = f as u32;
+                }
+                face_edges.push(e);
+            }
+        }
+        Ok(EdgeTable {
+            edges,
+            edge_faces,
+            face_edges,
+        })
     }
 }
