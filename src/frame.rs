@@ -70,6 +70,33 @@ const CHUNK: usize = 8192;
 pub fn frame(mesh: &TriMesh, kind: FrameKind) -> Option<Frame> {
     // Moments about a point near the mesh keep the sums well conditioned far from the origin.
     let c0 = mesh.bounds().center();
+    let (area, first, second) = surface_moments(mesh, c0);
+    if area.is_nan() || area <= 0.0 {
+        return None;
+    }
+    let mean = first / area;
+    let axes = match kind {
+        FrameKind::Axis => DMat3::IDENTITY,
+        FrameKind::Pca => {
+            let cov = second * (1.0 / area) - outer(mean);
+            principal_axes(cov)
+        }
+    };
+    let origin = c0 + mean;
+    let mut f = Frame {
+        origin: origin.into(),
+        axes: [axes.x_axis.into(), axes.y_axis.into(), axes.z_axis.into()],
+        min: [0.0; 3],
+        max: [0.0; 3],
+    };
+    let (lo, hi) = local_box(mesh, &f);
+    sort_axes(&mut f, lo, hi);
+    Some(f)
+}
+
+/// The area, first and second moments of the surface of `mesh` about `c0`, skipping faces
+/// without a positive finite area.
+fn surface_moments(mesh: &TriMesh, c0: DVec3) -> (f64, DVec3, DMat3) {
     // Sums over fixed chunks, added in chunk order: the same result on any number of threads.
     let partial: Vec<(f64, DVec3, DMat3)> = mesh
         .triangles
@@ -98,26 +125,12 @@ pub fn frame(mesh: &TriMesh, kind: FrameKind) -> Option<Frame> {
         first += f;
         second += s;
     }
-    if area.is_nan() || area <= 0.0 {
-        return None;
-    }
-    let mean = first / area;
-    let axes = match kind {
-        FrameKind::Axis => DMat3::IDENTITY,
-        FrameKind::Pca => {
-            let cov = second * (1.0 / area) - outer(mean);
-            principal_axes(cov)
-        }
-    };
-    let origin = c0 + mean;
-    let mut f = Frame {
-        origin: origin.into(),
-        axes: [axes.x_axis.into(), axes.y_axis.into(), axes.z_axis.into()],
-        min: [0.0; 3],
-        max: [0.0; 3],
-    };
-    let (lo, hi) = mesh
-        .triangles
+    (area, first, second)
+}
+
+/// The box, in the coordinates of frame `f`, of the vertices used by the faces of `mesh`.
+fn local_box(mesh: &TriMesh, f: &Frame) -> (DVec3, DVec3) {
+    mesh.triangles
         .par_iter()
         .fold(
             || (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
@@ -131,8 +144,12 @@ pub fn frame(mesh: &TriMesh, kind: FrameKind) -> Option<Frame> {
         .reduce(
             || (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
             |a, b| (a.0.min(b.0), a.1.max(b.1)),
-        );
-    // Longest extent first, keeping the frame right-handed.
+        )
+}
+
+/// Reorders the axes of `f` longest extent first, keeping the frame right-handed, and sets its
+/// box from `lo` and `hi` (in the old axes' coordinates).
+fn sort_axes(f: &mut Frame, lo: DVec3, hi: DVec3) {
     let ext = hi - lo;
     let mut order = [0usize, 1, 2];
     order.sort_by(|&i, &j| ext[j].total_cmp(&ext[i]).then(i.cmp(&j)));
@@ -151,7 +168,6 @@ pub fn frame(mesh: &TriMesh, kind: FrameKind) -> Option<Frame> {
     }
     f.min = mn;
     f.max = mx;
-    Some(f)
 }
 
 fn outer(v: DVec3) -> DMat3 {

@@ -1239,91 +1239,147 @@ impl PanelCtx<'_> {
         vis: &mut [f32],
         hid: &mut [f32],
     ) {
-        let (w, h) = (self.w, self.h);
         let hw = 0.5 * self.opts.wire_width;
-        let rad = hw + 0.5;
-        // Is wire (a, b) at depth `zw` the first thing seen at pixel (i, j)?
-        let through = |i: usize, j: usize, zw: f64, eps: f64, a: u32, b: u32| -> bool {
-            let k = j * w + i;
-            if (mesh_r.depth[k] as f64) < zw - eps {
-                return false;
-            }
-            let cid = cage_r.id[k];
-            if cid == NONE || (cage_r.depth[k] as f64) >= zw - eps {
-                return true;
-            }
-            // The face under the wire itself is always at the wire's depth, whatever its slope.
-            cage.triangles[cid as usize]
-                .iter()
-                .any(|&v| v == a || v == b)
+        let wires = Wires {
+            w: self.w,
+            h: self.h,
+            rad: hw + 0.5,
+            cage,
+            mesh_r,
+            cage_r,
+            cam: &self.cam,
         };
         for &[a, b] in self.edges {
-            let (sa, sb) = (sv[a as usize], sv[b as usize]);
-            let p0 = DVec2::new(sa.fx as f64, sa.fy as f64) / SUB as f64;
-            let p1 = DVec2::new(sb.fx as f64, sb.fy as f64) / SUB as f64;
-            let d = p1 - p0;
-            let len2 = d.length_squared();
-            if len2 < 1e-12 {
-                continue;
-            }
-            let (z0, z1) = (sa.z as f64, sb.z as f64);
-            let (iw0, iw1) = (sa.inv_w as f64, sb.inv_w as f64);
-            let mut visit = |i: i64, j: i64| {
-                if i < 0 || j < 0 || i >= w as i64 || j >= h as i64 {
-                    return;
-                }
-                let (i, j) = (i as usize, j as usize);
-                let c = DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
-                let t = ((c - p0).dot(d) / len2).clamp(0.0, 1.0);
-                let q = p0 + d * t;
-                let cov = (rad - c.distance(q)).clamp(0.0, 1.0) as f32;
-                if cov <= 0.0 {
-                    return;
-                }
-                let zw = z0 + (z1 - z0) * t;
-                let eps = self.cam.depth_eps(iw0 + (iw1 - iw0) * t);
-                // Judge visibility on the wire itself, leniently over the 3x3 pixels around it,
-                // so depth discontinuities next to the wire (silhouettes) do not hide it.
-                let (qi, qj) = (
-                    (q.x.floor() as i64).clamp(0, w as i64 - 1),
-                    (q.y.floor() as i64).clamp(0, h as i64 - 1),
-                );
-                let mut seen = false;
-                'outer: for nj in (qj - 1).max(0)..=(qj + 1).min(h as i64 - 1) {
-                    for ni in (qi - 1).max(0)..=(qi + 1).min(w as i64 - 1) {
-                        if through(ni as usize, nj as usize, zw, eps, a, b) {
-                            seen = true;
-                            break 'outer;
-                        }
-                    }
-                }
-                let k = j * w + i;
-                let buf = if seen { &mut vis[k] } else { &mut hid[k] };
-                *buf = buf.max(cov);
-            };
-            // Walk the major axis; across it, cover the band the capsule can reach.
-            let x_major = d.x.abs() >= d.y.abs();
-            let (u0, u1, v0, dv) = if x_major {
-                (p0.x, p1.x, p0.y, d.y / d.x)
-            } else {
-                (p0.y, p1.y, p0.x, d.x / d.y)
-            };
-            let band = rad * (1.0 + (1.0 + dv * dv).sqrt());
-            let lo = (u0.min(u1) - rad).floor() as i64;
-            let hi = (u0.max(u1) + rad).floor() as i64;
-            let limit = if x_major { w } else { h } as i64;
-            for m in lo.max(0)..=hi.min(limit - 1) {
-                let um = m as f64 + 0.5;
-                let vl = v0 + (um - u0) * dv;
-                for n in ((vl - band).floor() as i64)..=((vl + band).floor() as i64) {
-                    if x_major {
-                        visit(m, n);
-                    } else {
-                        visit(n, m);
-                    }
+            wires.draw(sv, a, b, vis, hid);
+        }
+    }
+}
+
+/// What drawing the cage's wires reads: the panel size, the capsule radius of a wire (half its
+/// width plus half a pixel of antialiasing) and the rasters that can hide it.
+struct Wires<'a> {
+    w: usize,
+    h: usize,
+    rad: f64,
+    cage: &'a TriMesh,
+    mesh_r: &'a Raster,
+    cage_r: &'a Raster,
+    cam: &'a Camera,
+}
+
+/// One wire on screen: its end in pixels, its direction and squared length, and its ends'
+/// depths and inverse w, to interpolate along it.
+struct Segment {
+    a: u32,
+    b: u32,
+    p0: DVec2,
+    d: DVec2,
+    len2: f64,
+    z0: f64,
+    z1: f64,
+    iw0: f64,
+    iw1: f64,
+}
+
+impl Wires<'_> {
+    /// Covers the pixels of wire (`a`, `b`) (with projected vertices `sv`) into `vis`, or
+    /// `hid` where it is hidden.
+    fn draw(&self, sv: &[SVert], a: u32, b: u32, vis: &mut [f32], hid: &mut [f32]) {
+        let (w, h, rad) = (self.w, self.h, self.rad);
+        let (sa, sb) = (sv[a as usize], sv[b as usize]);
+        let p0 = DVec2::new(sa.fx as f64, sa.fy as f64) / SUB as f64;
+        let p1 = DVec2::new(sb.fx as f64, sb.fy as f64) / SUB as f64;
+        let d = p1 - p0;
+        let len2 = d.length_squared();
+        if len2 < 1e-12 {
+            return;
+        }
+        let seg = Segment {
+            a,
+            b,
+            p0,
+            d,
+            len2,
+            z0: sa.z as f64,
+            z1: sb.z as f64,
+            iw0: sa.inv_w as f64,
+            iw1: sb.inv_w as f64,
+        };
+        // Walk the major axis; across it, cover the band the capsule can reach.
+        let x_major = d.x.abs() >= d.y.abs();
+        let (u0, u1, v0, dv) = if x_major {
+            (p0.x, p1.x, p0.y, d.y / d.x)
+        } else {
+            (p0.y, p1.y, p0.x, d.x / d.y)
+        };
+        let band = rad * (1.0 + (1.0 + dv * dv).sqrt());
+        let lo = (u0.min(u1) - rad).floor() as i64;
+        let hi = (u0.max(u1) + rad).floor() as i64;
+        let limit = if x_major { w } else { h } as i64;
+        for m in lo.max(0)..=hi.min(limit - 1) {
+            let um = m as f64 + 0.5;
+            let vl = v0 + (um - u0) * dv;
+            for n in ((vl - band).floor() as i64)..=((vl + band).floor() as i64) {
+                if x_major {
+                    self.visit(&seg, m, n, vis, hid);
+                } else {
+                    self.visit(&seg, n, m, vis, hid);
                 }
             }
         }
+    }
+
+    /// Adds the wire's coverage of pixel (i, j), if on the panel, to `vis` or `hid`.
+    fn visit(&self, seg: &Segment, i: i64, j: i64, vis: &mut [f32], hid: &mut [f32]) {
+        let (w, h) = (self.w, self.h);
+        if i < 0 || j < 0 || i >= w as i64 || j >= h as i64 {
+            return;
+        }
+        let (i, j) = (i as usize, j as usize);
+        let (p0, d) = (seg.p0, seg.d);
+        let c = DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
+        let t = ((c - p0).dot(d) / seg.len2).clamp(0.0, 1.0);
+        let q = p0 + d * t;
+        let cov = (self.rad - c.distance(q)).clamp(0.0, 1.0) as f32;
+        if cov <= 0.0 {
+            return;
+        }
+        let zw = seg.z0 + (seg.z1 - seg.z0) * t;
+        let eps = self.cam.depth_eps(seg.iw0 + (seg.iw1 - seg.iw0) * t);
+        // Judge visibility on the wire itself, leniently over the 3x3 pixels around it,
+        // so depth discontinuities next to the wire (silhouettes) do not hide it.
+        let (qi, qj) = (
+            (q.x.floor() as i64).clamp(0, w as i64 - 1),
+            (q.y.floor() as i64).clamp(0, h as i64 - 1),
+        );
+        let mut seen = false;
+        'outer: for nj in (qj - 1).max(0)..=(qj + 1).min(h as i64 - 1) {
+            for ni in (qi - 1).max(0)..=(qi + 1).min(w as i64 - 1) {
+                if self.through(ni as usize, nj as usize, zw, eps, seg.a, seg.b) {
+                    seen = true;
+                    break 'outer;
+                }
+            }
+        }
+        let k = j * w + i;
+        let buf = if seen { &mut vis[k] } else { &mut hid[k] };
+        *buf = buf.max(cov);
+    }
+
+    /// Is wire (a, b) at depth `zw` the first thing seen at pixel (i, j)?
+    fn through(&self, i: usize, j: usize, zw: f64, eps: f64, a: u32, b: u32) -> bool {
+        let k = j * self.w + i;
+        if (self.mesh_r.depth[k] as f64) < zw - eps {
+            return false;
+        }
+        let cid = self.cage_r.id[k];
+        if cid == NONE || (self.cage_r.depth[k] as f64) >= zw - eps {
+            return true;
+        }
+        // The face under the wire itself is always at the wire's depth, whatever its slope.
+        self.cage.triangles[cid as usize]
+            .iter()
+            .any(|&v| v == a || v == b)
     }
 }
 

@@ -311,57 +311,9 @@ pub fn facts_and_components(mesh: &TriMesh) -> (MeshFacts, Vec<u32>) {
             comp_of_vertex[i as usize] = c;
         }
     }
-    let mut per: Vec<ComponentFacts> = (0..ncomp)
-        .map(|_| ComponentFacts {
-            faces: 0,
-            vertices: 0,
-            edges: 0,
-            boundary_edges: 0,
-            boundary_loops: 0,
-            nonmanifold_edges: 0,
-            nonmanifold_vertices: 0,
-            misoriented_edges: 0,
-            euler: 0,
-            genus: None,
-        })
-        .collect();
-    let mut index_degenerate = 0;
-    for (t, &c) in mesh.triangles.iter().zip(&face_comp) {
-        per[c as usize].faces += 1;
-        if t[0] == t[1] || t[1] == t[2] || t[2] == t[0] {
-            index_degenerate += 1;
-        }
-    }
-    for &c in &comp_of_vertex {
-        if c != u32::MAX {
-            per[c as usize].vertices += 1;
-        }
-    }
-    let mut boundary = DisjointSets::new(nv);
-    let mut on_boundary = vec![false; nv];
-    for e in &es {
-        let p = &mut per[comp_of_vertex[e.a as usize] as usize];
-        p.edges += 1;
-        match e.faces {
-            1 => {
-                p.boundary_edges += 1;
-                boundary.union(e.a, e.b);
-                on_boundary[e.a as usize] = true;
-                on_boundary[e.b as usize] = true;
-            }
-            2 => {
-                if e.forward != 1 {
-                    p.misoriented_edges += 1;
-                }
-            }
-            _ => p.nonmanifold_edges += 1,
-        }
-    }
-    for v in 0..nv {
-        if on_boundary[v] && boundary.find(v as u32) == v as u32 {
-            per[comp_of_vertex[v] as usize].boundary_loops += 1;
-        }
-    }
+    let (mut per, index_degenerate) =
+        count_faces_and_vertices(mesh, ncomp, &face_comp, &comp_of_vertex);
+    count_edges_and_loops(&mut per, &es, &comp_of_vertex);
     for (v, fans) in fans.into_iter().enumerate() {
         if fans > 1 {
             per[comp_of_vertex[v] as usize].nonmanifold_vertices += 1;
@@ -394,6 +346,74 @@ pub fn facts_and_components(mesh: &TriMesh) -> (MeshFacts, Vec<u32>) {
         per_component: per,
     };
     (facts, face_comp)
+}
+
+/// Per component, its faces and referenced vertices counted (the other counts zero); and the
+/// number of faces with a repeated corner.
+fn count_faces_and_vertices(
+    mesh: &TriMesh,
+    ncomp: usize,
+    face_comp: &[u32],
+    comp_of_vertex: &[u32],
+) -> (Vec<ComponentFacts>, usize) {
+    let mut per: Vec<ComponentFacts> = (0..ncomp)
+        .map(|_| ComponentFacts {
+            faces: 0,
+            vertices: 0,
+            edges: 0,
+            boundary_edges: 0,
+            boundary_loops: 0,
+            nonmanifold_edges: 0,
+            nonmanifold_vertices: 0,
+            misoriented_edges: 0,
+            euler: 0,
+            genus: None,
+        })
+        .collect();
+    let mut index_degenerate = 0;
+    for (t, &c) in mesh.triangles.iter().zip(face_comp) {
+        per[c as usize].faces += 1;
+        if t[0] == t[1] || t[1] == t[2] || t[2] == t[0] {
+            index_degenerate += 1;
+        }
+    }
+    for &c in comp_of_vertex {
+        if c != u32::MAX {
+            per[c as usize].vertices += 1;
+        }
+    }
+    (per, index_degenerate)
+}
+
+/// Adds to each component's facts its edges by kind (boundary, misoriented, non-manifold) and
+/// its boundary loops (the sets of boundary vertices joined by boundary edges).
+fn count_edges_and_loops(per: &mut [ComponentFacts], es: &[EdgeUse], comp_of_vertex: &[u32]) {
+    let nv = comp_of_vertex.len();
+    let mut boundary = DisjointSets::new(nv);
+    let mut on_boundary = vec![false; nv];
+    for e in es {
+        let p = &mut per[comp_of_vertex[e.a as usize] as usize];
+        p.edges += 1;
+        match e.faces {
+            1 => {
+                p.boundary_edges += 1;
+                boundary.union(e.a, e.b);
+                on_boundary[e.a as usize] = true;
+                on_boundary[e.b as usize] = true;
+            }
+            2 => {
+                if e.forward != 1 {
+                    p.misoriented_edges += 1;
+                }
+            }
+            _ => p.nonmanifold_edges += 1,
+        }
+    }
+    for v in 0..nv {
+        if on_boundary[v] && boundary.find(v as u32) == v as u32 {
+            per[comp_of_vertex[v] as usize].boundary_loops += 1;
+        }
+    }
 }
 
 /// For every vertex, the number of fans its faces form (faces around a vertex are in one fan
