@@ -450,8 +450,37 @@ fn run_cage_folder(a: &CageArgs) -> Result<u8, Failure> {
     std::fs::create_dir_all(&a.output)
         .with_context(|| format!("{}: cannot create the output folder", a.output.display()))
         .map_err(bad_input)?;
-    let mut inputs: Vec<PathBuf> = std::fs::read_dir(&a.input)
-        .with_context(|| format!("{}: cannot read the folder", a.input.display()))
+    let inputs = mesh_files_in(&a.input)?;
+    let ext = match a.format {
+        FormatArg::Obj => "obj",
+        FormatArg::Ply => "ply",
+        FormatArg::Off => "off",
+    };
+    let opts = cage_options(a);
+    let results: Vec<(PathBuf, Result<cagegen::CageReport, String>)> = inputs
+        .par_iter()
+        .map(|input| {
+            let r = cage_into_folder(a, &opts, ext, input).map_err(|f| format!("{:#}", f.error));
+            if !a.quiet {
+                match &r {
+                    Ok(rep) => println!("{}", summary_line(input, rep)),
+                    Err(e) => println!("{}: FAILED: {e}", input.display()),
+                }
+            }
+            (input.clone(), r)
+        })
+        .collect();
+    if !a.quiet {
+        print_folder_table(&results);
+    }
+    let failed = results.iter().filter(|(_, r)| r.is_err()).count();
+    Ok(if failed > 0 { 2 } else { 0 })
+}
+
+/// The mesh files (by extension) in `folder`, sorted; an error when there are none.
+fn mesh_files_in(folder: &Path) -> Result<Vec<PathBuf>, Failure> {
+    let mut inputs: Vec<PathBuf> = std::fs::read_dir(folder)
+        .with_context(|| format!("{}: cannot read the folder", folder.display()))
         .map_err(bad_input)?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
@@ -465,68 +494,58 @@ fn run_cage_folder(a: &CageArgs) -> Result<u8, Failure> {
     if inputs.is_empty() {
         return Err(bad_input(anyhow!(
             "{}: no mesh files in the folder",
-            a.input.display()
+            folder.display()
         )));
     }
-    let ext = match a.format {
-        FormatArg::Obj => "obj",
-        FormatArg::Ply => "ply",
-        FormatArg::Off => "off",
-    };
-    let opts = cage_options(a);
-    let results: Vec<(PathBuf, Result<cagegen::CageReport, String>)> = inputs
-        .par_iter()
-        .map(|input| {
-            let stem = input.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh");
-            let out = a.output.join(format!("{stem}.cage.{ext}"));
-            let run = || -> Result<cagegen::CageReport, Failure> {
-                guard_output(&out, &[input])?;
-                let mesh = read(input)?;
-                let cage = cagegen::cage(&mesh, &opts).map_err(|e| lib_failure(input, e))?;
-                write_cage(&out, &cage)?;
-                let json = a.output.join(format!("{stem}.report.json"));
-                write_json(&json, &report_json(input, &out, &cage.report))?;
-                Ok(cage.report)
-            };
-            let r = run().map_err(|f| format!("{:#}", f.error));
-            if !a.quiet {
-                match &r {
-                    Ok(rep) => println!("{}", summary_line(input, rep)),
-                    Err(e) => println!("{}: FAILED: {e}", input.display()),
-                }
-            }
-            (input.clone(), r)
-        })
-        .collect();
-    if !a.quiet {
-        println!();
-        println!(
-            "{:<28} {:>8} {:>8} {:>5} {:>6} {:>6} {:>8}",
-            "mesh", "vertices", "faces", "res", "valid", "genus", "seconds"
-        );
-        for (input, r) in &results {
-            let name = input.file_name().and_then(|s| s.to_str()).unwrap_or("?");
-            match r {
-                Ok(rep) => println!(
-                    "{:<28} {:>8} {:>8} {:>5} {:>6} {:>6} {:>8.2}",
-                    name,
-                    rep.cage_vertices,
-                    rep.cage_faces,
-                    rep.resolution,
-                    if rep.check.valid { "yes" } else { "NO" },
-                    if rep.topology_matches {
-                        "match"
-                    } else {
-                        "differ"
-                    },
-                    rep.seconds.total
-                ),
-                Err(_) => println!("{name:<28} {:>8}", "failed"),
-            }
+    Ok(inputs)
+}
+
+/// Cages one mesh of a folder run, writing `<stem>.cage.<ext>` and `<stem>.report.json` to
+/// the output folder.
+fn cage_into_folder(
+    a: &CageArgs,
+    opts: &CageOptions,
+    ext: &str,
+    input: &Path,
+) -> Result<cagegen::CageReport, Failure> {
+    let stem = input.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh");
+    let out = a.output.join(format!("{stem}.cage.{ext}"));
+    guard_output(&out, &[input])?;
+    let mesh = read(input)?;
+    let cage = cagegen::cage(&mesh, opts).map_err(|e| lib_failure(input, e))?;
+    write_cage(&out, &cage)?;
+    let json = a.output.join(format!("{stem}.report.json"));
+    write_json(&json, &report_json(input, &out, &cage.report))?;
+    Ok(cage.report)
+}
+
+/// The closing table of a folder run: one line per mesh.
+fn print_folder_table(results: &[(PathBuf, Result<cagegen::CageReport, String>)]) {
+    println!();
+    println!(
+        "{:<28} {:>8} {:>8} {:>5} {:>6} {:>6} {:>8}",
+        "mesh", "vertices", "faces", "res", "valid", "genus", "seconds"
+    );
+    for (input, r) in results {
+        let name = input.file_name().and_then(|s| s.to_str()).unwrap_or("?");
+        match r {
+            Ok(rep) => println!(
+                "{:<28} {:>8} {:>8} {:>5} {:>6} {:>6} {:>8.2}",
+                name,
+                rep.cage_vertices,
+                rep.cage_faces,
+                rep.resolution,
+                if rep.check.valid { "yes" } else { "NO" },
+                if rep.topology_matches {
+                    "match"
+                } else {
+                    "differ"
+                },
+                rep.seconds.total
+            ),
+            Err(_) => println!("{name:<28} {:>8}", "failed"),
         }
     }
-    let failed = results.iter().filter(|(_, r)| r.is_err()).count();
-    Ok(if failed > 0 { 2 } else { 0 })
 }
 
 fn run_check(a: &CheckArgs) -> Result<u8, Failure> {
