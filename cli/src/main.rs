@@ -780,7 +780,7 @@ fn fit_control_mesh(
 }
 
 fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
-    use cagegen::subdiv::{self, ControlMesh, FitOptions, SubdivError};
+    use cagegen::subdiv::{self, FitOptions, SubdivError};
     let inputs = [a.mesh.as_path(), a.cage.as_path()];
     for out in [Some(&a.output), a.control.as_ref(), a.report.as_ref()]
         .into_iter()
@@ -818,6 +818,29 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
             error: anyhow!("{}: {e}", path.display()),
         }
     })?;
+    write_fit(a, &r, scheme, control.positions().len())?;
+    if !a.quiet {
+        println!(
+            "{}: {scheme}, level {}, {} control points: max error {:.3e}, RMS {:.3e} (mesh normalized to [-1, 1]^3), {:.2} s",
+            a.mesh.display(),
+            a.levels,
+            r.control.positions().len(),
+            r.max_error,
+            r.rms_error,
+            r.seconds.total
+        );
+    }
+    Ok(0)
+}
+
+/// The fitted surface, the fitted control mesh and the fit report, where asked for.
+fn write_fit(
+    a: &FitArgs,
+    r: &cagegen::subdiv::FitResult,
+    scheme: &str,
+    cage_vertices: usize,
+) -> Result<(), Failure> {
+    use cagegen::subdiv::ControlMesh;
     io::write_mesh(
         &a.output,
         &r.surface.positions,
@@ -841,7 +864,7 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
             "levels": a.levels,
             "iterations_per_level": a.iterations,
             "smoothness": a.smoothness,
-            "cage_vertices": control.positions().len(),
+            "cage_vertices": cage_vertices,
             "control_vertices": r.control.positions().len(),
             "surface_vertices": r.surface.positions.len(),
             "surface_triangles": r.surface.triangles.len(),
@@ -856,16 +879,5 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
         });
         write_json(path, &v)?;
     }
-    if !a.quiet {
-        println!(
-            "{}: {scheme}, level {}, {} control points: max error {:.3e}, RMS {:.3e} (mesh normalized to [-1, 1]^3), {:.2} s",
-            a.mesh.display(),
-            a.levels,
-            r.control.positions().len(),
-            r.max_error,
-            r.rms_error,
-            r.seconds.total
-        );
-    }
-    Ok(0)
+    Ok(())
 }
