@@ -652,6 +652,24 @@ struct Run<'a> {
     resolution: usize,
 }
 
+/// Tells `progress` where the run is; `Err(Cancelled)` when it asks to stop.
+fn ask(
+    progress: &ProgressFn,
+    stage: Stage,
+    resolution: usize,
+    fraction: Option<f64>,
+) -> Result<(), Error> {
+    let p = Progress {
+        stage,
+        resolution,
+        fraction,
+    };
+    match progress(&p) {
+        ControlFlow::Continue(()) => Ok(()),
+        ControlFlow::Break(()) => Err(Error::Cancelled),
+    }
+}
+
 /// Resolutions a search may try: up from `start` to `ceiling` (further only for a target's
 /// vertex count). With `give_up`, a search whose cages never match the mesh's genus returns
 /// nothing rather than the last of them.
@@ -683,16 +701,7 @@ impl<'a> Run<'a> {
         t_all: Instant,
     ) -> Result<Run<'a>, Error> {
         let mut tm = Timings::default();
-        let report = |stage| {
-            progress(&Progress {
-                stage,
-                resolution: 0,
-                fraction: None,
-            })
-            .is_continue()
-            .then_some(())
-            .ok_or(Error::Cancelled)
-        };
+        let report = |stage| ask(progress, stage, 0, None);
         let clock = Instant::now();
         report(Stage::Prepare)?;
         let (index, input) = MeshIndex::with_facts(mesh);
@@ -721,15 +730,7 @@ impl<'a> Run<'a> {
     }
 
     fn tell(&self, stage: Stage, fraction: Option<f64>) -> Result<(), Error> {
-        let p = Progress {
-            stage,
-            resolution: self.resolution,
-            fraction,
-        };
-        match (self.progress)(&p) {
-            ControlFlow::Continue(()) => Ok(()),
-            ControlFlow::Break(()) => Err(Error::Cancelled),
-        }
+        ask(self.progress, stage, self.resolution, fraction)
     }
 
     /// The resolution search and the finished cages.
@@ -832,7 +833,6 @@ impl<'a> Run<'a> {
 
     /// The voxel cage at resolution `n`, repaired, with its genus compared to the mesh's.
     fn voxel_cage(&mut self, n: usize) -> Result<Attempt, Error> {
-        let opts = self.opts;
         let clock = Instant::now();
         self.stage(Stage::Voxelize)?;
         let (grid, margin) = self.grid(n)?;
@@ -855,7 +855,6 @@ impl<'a> Run<'a> {
         let clock = Instant::now();
         let split = split_nonmanifold_vertices(&mut surface, 0.5 * margin);
         self.tm.repair_vertices += clock.elapsed().as_secs_f64();
-        debug_assert_eq!(margin, opts.margin * grid.voxel);
 
         let clock = Instant::now();
         self.stage(Stage::Topology)?;

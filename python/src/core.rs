@@ -224,8 +224,11 @@ pub fn cage(mesh: Mesh, args: &CageArgs, progress: &ProgressFn) -> Result<CageOu
             ControlFlow::Break(())
         }
     };
+    // At most one target (cage_options), so the run makes exactly one cage.
     let last = cagegen::cages(&tri(mesh), &opts, &tell).and_then(|mut all| {
-        all.pop().ok_or_else(|| cagegen::Error::Cancelled)
+        all.pop().ok_or_else(|| cagegen::Error::Bug {
+            message: "the pipeline returned no cage".into(),
+        })
     });
     let c = last.map_err(|e| {
         // A target that cannot be reached is the target the caller gave.

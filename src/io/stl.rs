@@ -88,7 +88,6 @@ impl Welder {
 }
 
 const STL_HEADER_BYTES: u64 = 84;
-/// Bytes of one binary STL triangle record: normal, three corners, attribute count.
 
 pub(super) fn read_stl<R: BufRead>(mut r: R, len: u64) -> Result<PolyMesh, Kind> {
     let mut head = [0u8; STL_HEADER_BYTES as usize];
