@@ -101,6 +101,7 @@ extern crate self as cagegen;
 
 mod extract;
 mod frame;
+mod genus;
 mod geom;
 mod hull;
 mod mesh;
@@ -124,10 +125,12 @@ pub mod subdiv;
 
 pub use check::{check, CheckOptions, CheckReport, Failure};
 pub use frame::FrameKind;
+pub use genus::{ClosedTunnels, ComponentTopology, GenusSource, Limit, TunnelReport};
 pub use mesh::{facts, ComponentFacts, MeshFacts, MeshIndex, PolyMesh, TriMesh};
 pub use pipeline::{
-    cage, cages, validate_mesh, Cage, CageOptions, CageReport, ComponentTopology, Error, Progress,
-    ProgressFn, Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_RESOLUTION, MAX_VOXELS,
+    cage, cages, validate_mesh, Cage, CageOptions, CageReport, Error, Progress, ProgressFn,
+    Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_MIN_TUNNEL, DEFAULT_RESOLUTION,
+    MAX_VOXELS,
 };
 
 /// The pipeline's stages, to be run one by one (the order [`cage`] runs them in), with their

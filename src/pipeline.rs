@@ -8,9 +8,12 @@
 use crate::check::{check_prepared, CheckOptions, CheckReport};
 use crate::extract::{extract, QuadSurface};
 use crate::frame::{frame, Frame, FrameKind};
-use crate::geom::winding::WindingIndex;
+use crate::genus::{
+    closed_tunnels, compare_topology, opening_width, ComponentTopology, Limit, Required, Shortfall,
+    TunnelReport,
+};
 use crate::mesh::MeshIndex;
-use crate::mesh::{face_components, facts, MeshFacts, TriMesh};
+use crate::mesh::{facts, MeshFacts, TriMesh};
 use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
 use crate::simplify::{simplify, SimplifyError, SimplifyStats};
 use crate::smooth::{smooth, SmoothOptions, SmoothStats};
@@ -137,7 +140,8 @@ pub enum Resolution {
     /// enough for it (about 100 times its vertices).
     #[default]
     Auto,
-    /// This many voxels across the mesh's longest extent (1 to 4096).
+    /// This many voxels across the mesh's longest extent (1 to 4096); in homeomorphic mode, where
+    /// the genus search starts.
     Voxels(usize),
     /// The paper's sparse factor `sF = V_c / V_d`: `n ~ sqrt(V_d sF / 6)` (positive).
     SparseFactor(f64),
@@ -181,9 +185,17 @@ pub struct CageOptions {
     /// Smoothing step in (0, 1]. Default value: 0.5.
     pub smooth_step: f64,
     /// Raise the resolution until every cage component has the genus of the mesh parts inside
-    /// it. Default value: false.
+    /// it (for open and non-manifold parts, the genus of the closed voxel solid at the coarse
+    /// resolution; see [`GenusSource`](crate::GenusSource)). `false` gives the paper's plain voxel cage at the
+    /// resolution asked for. Default value: true.
     pub homeomorphic: bool,
-    /// Highest resolution the homeomorphic search may reach. Default value: 128.
+    /// The narrowest tunnel the homeomorphic search must open, as a fraction of the mesh's
+    /// bounding-box diagonal, in [0, 1]: the search goes no finer than the resolution whose
+    /// cells open every tunnel this wide, and reports the narrower tunnels it leaves closed
+    /// ([`TunnelReport`]). 0 asks for every tunnel up to `max_resolution`. Default value:
+    /// 0.005 (half a percent).
+    pub min_tunnel: f64,
+    /// Highest resolution the homeomorphic search may reach. Default value: 512.
     pub max_resolution: usize,
     /// Keep the voxel quads (for Catmull-Clark users) next to the triangles; not with a target.
     /// Default value: false.
@@ -198,6 +210,10 @@ pub struct CageOptions {
 pub const DEFAULT_RESOLUTION: usize = 16;
 /// Largest grid, in voxels, the pipeline will allocate.
 pub const MAX_VOXELS: usize = 1 << 28;
+/// Default [`CageOptions::min_tunnel`]: half a percent of the bounding-box diagonal.
+pub const DEFAULT_MIN_TUNNEL: f64 = 0.005;
+/// Largest grid the homeomorphic search climbs to on its own (about 130 MB of voxel state).
+const SEARCH_VOXELS: usize = 1 << 26;
 
 impl Default for CageOptions {
     fn default() -> Self {
@@ -207,8 +223,9 @@ impl Default for CageOptions {
             margin: 0.05,
             smooth_iterations: 20,
             smooth_step: 0.5,
-            homeomorphic: false,
-            max_resolution: 128,
+            homeomorphic: true,
+            min_tunnel: DEFAULT_MIN_TUNNEL,
+            max_resolution: 512,
             quads: false,
             targets: Vec::new(),
         }
@@ -276,6 +293,12 @@ impl CageOptions {
         self.max_resolution = n;
         self
     }
+    /// With the narrowest tunnel the homeomorphic search must open (a fraction of the
+    /// bounding-box diagonal).
+    pub fn with_min_tunnel(mut self, fraction: f64) -> Self {
+        self.min_tunnel = fraction;
+        self
+    }
 
     /// Checks every option's range; the error names the option.
     pub fn validate(&self) -> Result<(), Error> {
@@ -308,6 +331,15 @@ impl CageOptions {
                 ));
             }
             _ => {}
+        }
+        if !(0.0..=1.0).contains(&self.min_tunnel) {
+            return Err(Error::option(
+                "min_tunnel",
+                format!(
+                    "{} must be in [0, 1] (a fraction of the bounding-box diagonal)",
+                    self.min_tunnel
+                ),
+            ));
         }
         if self.max_resolution == 0 {
             return Err(Error::option("max_resolution", "must be at least 1"));
@@ -437,20 +469,6 @@ pub struct Timings {
     pub total: f64,
 }
 
-/// Genus of one cage component against the mesh parts it holds.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-#[non_exhaustive]
-pub struct ComponentTopology {
-    /// Genus of the cage component.
-    pub cage_genus: Option<i64>,
-    /// Sum of the genera of the mesh parts inside it, when all are known.
-    pub mesh_genus: Option<i64>,
-    /// Mesh parts inside it.
-    pub mesh_parts: usize,
-    /// Whether the two agree (true when the mesh genus is unknown).
-    pub matches: bool,
-}
-
 /// The run report.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[non_exhaustive]
@@ -485,6 +503,8 @@ pub struct CageReport {
     pub topology: Vec<ComponentTopology>,
     /// Every component's genus matches.
     pub topology_matches: bool,
+    /// The mesh's tunnels the cage leaves closed, where, and why.
+    pub tunnels: TunnelReport,
     /// What the smoothing did.
     pub smoothing: SmoothStats,
     /// The checker's report on the returned cage.
@@ -650,6 +670,12 @@ struct Run<'a> {
     tried: Vec<usize>,
     /// The resolution being worked on, for the progress reports.
     resolution: usize,
+    /// The genus each mesh part requires.
+    required: Required,
+    /// The finest resolution the homeomorphic search may reach, and what sets it.
+    ceiling: (usize, Limit),
+    /// A voxel cage made before the search (the coarse solid), for the search to reuse.
+    pending: Option<Attempt>,
 }
 
 /// Tells `progress` where the run is; `Err(Cancelled)` when it asks to stop.
@@ -710,7 +736,8 @@ impl<'a> Run<'a> {
         report(Stage::Frame)?;
         let frame = frame(mesh, opts.frame).ok_or(Error::AllDegenerate)?;
         tm.frame = clock.elapsed().as_secs_f64();
-        Ok(Run {
+        let required = Required::from_mesh(&input);
+        let mut run = Run {
             mesh,
             index,
             input,
@@ -721,7 +748,58 @@ impl<'a> Run<'a> {
             tm,
             tried: Vec::new(),
             resolution: 0,
-        })
+            required,
+            ceiling: (0, Limit::Plain),
+            pending: None,
+        };
+        run.ceiling = run.search_ceiling();
+        Ok(run)
+    }
+
+    /// The finest resolution the homeomorphic search needs: the one whose cells open every
+    /// tunnel [`CageOptions::min_tunnel`] wide, unless `max_resolution` or the voxel budget
+    /// comes first.
+    fn search_ceiling(&self) -> (usize, Limit) {
+        let opts = self.opts;
+        if !opts.homeomorphic {
+            return (self.first_resolution(), Limit::Plain);
+        }
+        let b = &self.index.bounds;
+        let wanted = opts.min_tunnel * (b.max - b.min).length();
+        // Grid::new sizes a cell as lmax / (n - 2 d - 0.01) with the dilation d in cells; the
+        // opening width is 2 + 2 d cells.
+        let d = 2.0 * opts.margin;
+        let lmax = self.frame.extent().max_element();
+        let needed = (2.0 + 2.0 * d) * lmax / wanted + 2.0 * d + 0.01;
+        let (mut n, mut limit) = if needed.is_finite() && needed < opts.max_resolution as f64 {
+            (needed.ceil().max(1.0) as usize, Limit::MinTunnel)
+        } else {
+            (opts.max_resolution, Limit::MaxResolution)
+        };
+        while n > DEFAULT_RESOLUTION && Grid::new(&self.frame, n, d).len() > SEARCH_VOXELS {
+            n = n * 9 / 10;
+            limit = Limit::VoxelBudget;
+        }
+        // The search starts where it starts, even when that is already fine enough.
+        (n.max(self.first_resolution()), limit)
+    }
+
+    /// Fills in the genus the open and non-manifold parts require, from the voxel cage at the
+    /// coarse resolution; that cage is kept for the search.
+    fn require_coarse_solid(&mut self) -> Result<(), Error> {
+        if !(self.opts.homeomorphic && self.required.needs_coarse_solid()) {
+            return Ok(());
+        }
+        let mut coarse = self.voxel_cage(DEFAULT_RESOLUTION)?;
+        let clock = Instant::now();
+        let cage = attempt_mesh(&coarse);
+        self.required
+            .fill_from_coarse_solid(&cage, &self.index, &self.input);
+        coarse.topology = compare_topology(&cage, &self.index, &self.required);
+        coarse.matches = coarse.topology.iter().all(|c| c.matches);
+        self.tm.topology += clock.elapsed().as_secs_f64();
+        self.pending = Some(coarse);
+        Ok(())
     }
 
     /// Tells the callback that `stage` starts; `Err(Cancelled)` when it asks to stop.
@@ -745,8 +823,9 @@ impl<'a> Run<'a> {
         // (A sparse factor is no resolution asked for: its grid, like the automatic one, may move.)
         let asked = matches!(opts.resolution, Resolution::Voxels(_));
         let descend = opts.homeomorphic && wants_target && !asked;
+        self.require_coarse_solid()?;
         let mut start = first;
-        let mut ceiling = opts.max_resolution.max(start);
+        let mut ceiling = self.ceiling.0.max(start);
         loop {
             let range = Range {
                 start,
@@ -791,23 +870,34 @@ impl<'a> Run<'a> {
     }
 
     /// Raises the resolution from `range.start` until the voxel cage is big enough for the
-    /// targets and, in homeomorphic mode, of the right genus; then finishes it. `None` when
-    /// `range.give_up` and no cage up to the ceiling had the mesh's genus.
+    /// targets and, in homeomorphic mode, of the right genus; then finishes it. At the ceiling
+    /// without the right genus, the tunnels still closed are narrower than the ceiling opens:
+    /// it finishes the coarsest cage tried that is as near the required genus. `None` when
+    /// `range.give_up` and the cages have handles the mesh lacks (a finer grid only adds
+    /// them) or none up to the ceiling had the required genus.
     fn search(&mut self, range: Range) -> Result<Option<Vec<Cage>>, Error> {
         let opts = self.opts;
         let mut n = range.start;
         let largest_target = largest_target(opts);
+        let mut best: Option<(i64, usize)> = None;
         loop {
             self.tried.push(n);
             self.resolution = n;
             let attempt = self.voxel_cage(n)?;
             let big_enough = largest_target == 0 || attempt.positions.len() >= largest_target;
-            if range.give_up && opts.homeomorphic && !attempt.matches && n >= range.ceiling {
+            let short = Shortfall::of(&attempt.topology);
+            let wrong = opts.homeomorphic && !attempt.matches;
+            if range.give_up && wrong && (short.extra > 0 || n >= range.ceiling) {
                 return Ok(None);
             }
-            let topology_done = !opts.homeomorphic || attempt.matches || n >= range.ceiling;
-            if big_enough && topology_done {
+            if big_enough && !wrong {
                 return self.finish(attempt).map(Some);
+            }
+            if big_enough && best.is_none_or(|(t, _)| short.total() < t) {
+                best = Some((short.total(), n));
+            }
+            if big_enough && n >= range.ceiling {
+                return self.finish_nearest(attempt, best).map(Some);
             }
             if !big_enough && n >= 1024 {
                 return Err(Error::option(
@@ -820,8 +910,7 @@ impl<'a> Run<'a> {
             }
             // The paper raises the resolution step by step; a fifth more each time keeps the
             // number of tries logarithmic in the resolution reached. The homeomorphic search
-            // stops at the highest resolution asked; a target that needs more vertices may go
-            // past it.
+            // stops at its ceiling; a target that needs more vertices may go past it.
             let step = (n / 5).max(1);
             n = if big_enough {
                 (n + step).min(range.ceiling)
@@ -831,8 +920,29 @@ impl<'a> Run<'a> {
         }
     }
 
+    /// Finishes the coarsest cage tried whose genus is as near the required one as any
+    /// (`best`: its distance and resolution), remaking it unless it is `last`.
+    fn finish_nearest(
+        &mut self,
+        last: Attempt,
+        best: Option<(i64, usize)>,
+    ) -> Result<Vec<Cage>, Error> {
+        match best {
+            Some((_, n)) if n != last.resolution => {
+                self.tried.push(n);
+                self.resolution = n;
+                let attempt = self.voxel_cage(n)?;
+                self.finish(attempt)
+            }
+            _ => self.finish(last),
+        }
+    }
+
     /// The voxel cage at resolution `n`, repaired, with its genus compared to the mesh's.
     fn voxel_cage(&mut self, n: usize) -> Result<Attempt, Error> {
+        if let Some(at) = self.pending.take_if(|at| at.resolution == n) {
+            return Ok(at);
+        }
         let clock = Instant::now();
         self.stage(Stage::Voxelize)?;
         let (grid, margin) = self.grid(n)?;
@@ -868,10 +978,11 @@ impl<'a> Run<'a> {
             positions.iter().map(|p| p.to_array()).collect(),
             triangles.clone(),
         );
-        let topology = compare_topology(&cage_mesh, &self.index, &self.input);
+        let topology = compare_topology(&cage_mesh, &self.index, &self.required);
         let matches = topology.iter().all(|c| c.matches);
         self.tm.topology += clock.elapsed().as_secs_f64();
         Ok(Attempt {
+            resolution: n,
             grid,
             voxels: field.counts(),
             surface,
@@ -1000,6 +1111,26 @@ impl<'a> Run<'a> {
         Ok((snapshots, stats))
     }
 
+    /// What `cage` (made from `at`) does with the mesh's tunnels.
+    fn tunnel_report(
+        &self,
+        at: &Attempt,
+        cage: &TriMesh,
+        topology: &[ComponentTopology],
+    ) -> TunnelReport {
+        let b = &self.index.bounds;
+        let diagonal = (b.max - b.min).length();
+        TunnelReport {
+            diagonal,
+            required_width: self.opts.min_tunnel * diagonal,
+            opened_width: opening_width(at.grid.voxel, at.grid.dilation),
+            ceiling: self.ceiling.0,
+            limited_by: self.ceiling.1,
+            closed: closed_tunnels(cage, topology),
+            extra_handles: Shortfall::of(topology).extra,
+        }
+    }
+
     /// The cage with its report, once the exact checker has found it valid.
     fn checked(
         &mut self,
@@ -1036,10 +1167,11 @@ impl<'a> Run<'a> {
         let cage_vertices = cage_mesh.positions.len();
         let keep_quads = opts.quads && target == 0;
         let topology = if target > 0 {
-            compare_topology(&cage_mesh, &self.index, &self.input)
+            compare_topology(&cage_mesh, &self.index, &self.required)
         } else {
             at.topology.clone()
         };
+        let tunnels = self.tunnel_report(at, &cage_mesh, &topology);
         let report = CageReport {
             sparse_factor: cage_vertices as f64 / self.input.referenced_vertices.max(1) as f64,
             input: self.input.clone(),
@@ -1057,6 +1189,7 @@ impl<'a> Run<'a> {
             cage_quads: keep_quads.then_some(at.surface.quads.len()),
             topology_matches: topology.iter().all(|c| c.matches),
             topology,
+            tunnels,
             smoothing,
             check: report,
             seconds: self.tm,
@@ -1068,6 +1201,14 @@ impl<'a> Run<'a> {
             mesh: cage_mesh,
         })
     }
+}
+
+/// The voxel cage of an attempt as a mesh.
+fn attempt_mesh(at: &Attempt) -> TriMesh {
+    TriMesh::new(
+        at.positions.iter().map(|p| p.to_array()).collect(),
+        at.triangles.clone(),
+    )
 }
 
 /// The vertex count of a closed triangle cage with `f` faces and the components and genus of
@@ -1097,6 +1238,7 @@ fn faces_to_vertices(
 
 /// A voxel cage before smoothing.
 struct Attempt {
+    resolution: usize,
     grid: Grid,
     surface: QuadSurface,
     positions: Vec<DVec3>,
@@ -1106,55 +1248,4 @@ struct Attempt {
     split: usize,
     topology: Vec<ComponentTopology>,
     matches: bool,
-}
-
-/// Per cage component: its genus, and the summed genus of the mesh parts inside it.
-pub(crate) fn compare_topology(
-    cage: &TriMesh,
-    index: &MeshIndex,
-    input: &MeshFacts,
-) -> Vec<ComponentTopology> {
-    let cf = facts(cage);
-    let (ncomp, face_comp) = face_components(cage);
-    // Each component with its own vertices only, so the split is linear in the cage size.
-    let mut parts: Vec<TriMesh> = vec![TriMesh::default(); ncomp];
-    let mut local = vec![u32::MAX; cage.positions.len()];
-    for (t, &c) in cage.triangles.iter().zip(&face_comp) {
-        let part = &mut parts[c as usize];
-        let tri = t.map(|i| {
-            if local[i as usize] == u32::MAX {
-                local[i as usize] = part.positions.len() as u32;
-                part.positions.push(cage.positions[i as usize]);
-            }
-            local[i as usize]
-        });
-        part.triangles.push(tri);
-    }
-    let winds: Vec<WindingIndex> = parts.iter().map(WindingIndex::new).collect();
-    let mut held: Vec<Vec<usize>> = vec![Vec::new(); ncomp];
-    for (m, &r) in index.representatives.iter().enumerate() {
-        if let Some(c) = winds.iter().position(|w| w.inside(r)) {
-            held[c].push(m);
-        }
-    }
-    (0..ncomp)
-        .map(|c| {
-            let cage_genus = cf.per_component[c].genus;
-            let mesh_genus: Option<i64> = held[c]
-                .iter()
-                .map(|&m| input.per_component.get(m).and_then(|p| p.genus))
-                .sum();
-            let matches = match (cage_genus, mesh_genus) {
-                (Some(a), Some(b)) => a == b,
-                (None, _) => false,
-                (_, None) => true,
-            };
-            ComponentTopology {
-                cage_genus,
-                mesh_genus,
-                mesh_parts: held[c].len(),
-                matches,
-            }
-        })
-        .collect()
 }

@@ -1,5 +1,5 @@
-//! The whole pipeline on the shared test meshes: every cage valid, with default options and in
-//! homeomorphic mode, genus kept where the mesh has one, and the paper's cage sizes at 16^3.
+//! The whole pipeline on the shared test meshes: every cage valid, the default (homeomorphic)
+//! cage of the mesh's genus, and the paper's plain cage sizes at 16^3.
 
 mod common;
 use cagegen::facts;
@@ -64,10 +64,10 @@ fn valid_cage(c: &Case, opts: &CageOptions) -> cagegen::Cage {
 }
 
 #[test]
-fn every_shared_mesh_gets_a_valid_cage_with_default_options() {
+fn every_shared_mesh_gets_a_valid_plain_voxel_cage() {
     let Some(cases) = corpus() else { return };
     for c in cases {
-        let out = valid_cage(c, &CageOptions::default());
+        let out = valid_cage(c, &CageOptions::default().with_homeomorphic(false));
         let r = &out.report;
         println!(
             "{}: {} vertices at {:?}, volume ratio {:?}, Hausdorff {:.4}",
@@ -100,9 +100,10 @@ fn every_shared_mesh_gets_a_valid_cage_with_default_options() {
 }
 
 #[test]
-fn homeomorphic_mode_keeps_the_genus_of_every_closed_mesh() {
+fn the_default_cage_keeps_the_genus_of_every_closed_mesh() {
     let Some(cases) = corpus() else { return };
-    let opts = CageOptions::default().with_homeomorphic(true);
+    let opts = CageOptions::default();
+    assert!(opts.homeomorphic, "homeomorphic by default");
     let mut genera_seen = std::collections::BTreeSet::new();
     for c in cases {
         let out = valid_cage(c, &opts);
@@ -141,7 +142,8 @@ fn several_resolutions_and_frames_stay_valid() {
             (9, FrameKind::Axis),
             (24, FrameKind::Pca),
         ] {
-            let out = valid_cage(c, &CageOptions::default().with_resolution(n).with_frame(fk));
+            let plain = CageOptions::default().with_homeomorphic(false);
+            let out = valid_cage(c, &plain.with_resolution(n).with_frame(fk));
             assert_eq!(out.report.resolution, n);
         }
     }

@@ -87,8 +87,15 @@ struct FitArgs {
     /// The dense mesh.
     mesh: PathBuf,
     /// The starting control mesh, usually its cage (`cagegen cage --quads` for Catmull-Clark).
+    /// Without it, a cage of --cage-vertices vertices with the mesh's genus is built first.
     #[arg(long)]
-    cage: PathBuf,
+    cage: Option<PathBuf>,
+    /// Vertices of the cage built when no --cage is given.
+    #[arg(long, default_value_t = 700, conflicts_with = "cage")]
+    cage_vertices: usize,
+    /// Also write the cage built when no --cage is given.
+    #[arg(long, conflicts_with = "cage")]
+    save_cage: Option<PathBuf>,
     /// Subdivision steps whose control points are fitted (the paper's "one subdivision" is 1).
     #[arg(long, default_value_t = 1)]
     levels: usize,
@@ -137,7 +144,8 @@ struct CageArgs {
     /// Output cage (OBJ, PLY or OFF by extension), or a folder when the input is a folder.
     #[arg(short, long)]
     output: PathBuf,
-    /// Voxels across the mesh's longest extent [default: 16 unless --sparse-factor is given].
+    /// Voxels across the mesh's longest extent: where the genus search starts, or the
+    /// resolution itself with --plain [default: 16, or what a target needs].
     #[arg(short, long, conflicts_with = "sparse_factor")]
     resolution: Option<usize>,
     /// The paper's sparse factor V_cage / V_mesh; sets the resolution to sqrt(V * F / 6).
@@ -152,11 +160,20 @@ struct CageArgs {
     /// Smoothing iterations (0 keeps the voxel surface).
     #[arg(long, default_value_t = 20)]
     smooth_iterations: usize,
-    /// Raise the resolution until every cage component has the genus of the mesh inside it.
-    #[arg(long)]
+    /// Raise the resolution until every cage component has the genus of the mesh inside it
+    /// (the default; kept for scripts that ask for it).
+    #[arg(long, conflicts_with = "plain")]
     homeomorphic: bool,
-    /// Highest resolution the homeomorphic search may reach.
-    #[arg(long, default_value_t = 128)]
+    /// The paper's plain voxel cage: no genus search (the cage may close the mesh's tunnels or
+    /// join its parts).
+    #[arg(long)]
+    plain: bool,
+    /// Narrowest tunnel the genus search must open, as a fraction of the bounding-box diagonal
+    /// (0 asks for every tunnel up to --max-resolution).
+    #[arg(long, default_value_t = cagegen::DEFAULT_MIN_TUNNEL)]
+    min_tunnel: f64,
+    /// Highest resolution the genus search may reach.
+    #[arg(long, default_value_t = 512)]
     max_resolution: usize,
     /// Write the voxel quads instead of triangles (for Catmull-Clark users).
     #[arg(long)]
@@ -290,7 +307,8 @@ fn cage_options(a: &CageArgs) -> CageOptions {
         })
         .with_margin(a.margin)
         .with_smooth_iterations(a.smooth_iterations)
-        .with_homeomorphic(a.homeomorphic)
+        .with_homeomorphic(a.homeomorphic || !a.plain)
+        .with_min_tunnel(a.min_tunnel)
         .with_max_resolution(a.max_resolution)
         .with_quads(a.quads);
     if let Some(n) = a.resolution {
@@ -436,14 +454,52 @@ fn summary_line(input: &Path, r: &cagegen::CageReport) -> String {
         r.cage_faces,
         r.resolution,
         genus.join(","),
-        if r.topology_matches {
-            " (matches)"
-        } else {
-            " (differs from the mesh)"
-        },
+        topology_note(r),
         if r.check.valid { "VALID" } else { "INVALID" },
         r.seconds.total
     )
+}
+
+/// How the cage's genus stands against the mesh's: " (matches)", or which tunnels it closes
+/// and why.
+fn topology_note(r: &cagegen::CageReport) -> String {
+    if r.topology_matches {
+        return " (matches)".into();
+    }
+    let want: Vec<String> = r
+        .topology
+        .iter()
+        .map(|c| c.mesh_genus.map_or("?".into(), |g| g.to_string()))
+        .collect();
+    let t = &r.tunnels;
+    let closed: i64 = t.closed.iter().map(|c| c.count).sum();
+    let mut parts = Vec::new();
+    if closed > 0 {
+        let why = match t.limited_by {
+            cagegen::Limit::MinTunnel => "narrower than --min-tunnel asks for",
+            cagegen::Limit::MaxResolution => "--max-resolution stopped the search",
+            cagegen::Limit::VoxelBudget => "a finer grid exceeds the voxel budget",
+            _ => "the plain voxel cage (--plain)",
+        };
+        let mut s = format!(
+            "{closed} tunnel{} narrower than {:.3e}",
+            if closed == 1 { "" } else { "s" },
+            t.opened_width
+        );
+        s += &format!(
+            " ({:.2} % of the diagonal)",
+            100.0 * t.opened_width / t.diagonal
+        );
+        s += &format!(" left closed: {why}");
+        parts.push(s);
+    }
+    if t.extra_handles > 0 {
+        parts.push(format!(
+            "{} handle(s) the mesh does not have",
+            t.extra_handles
+        ));
+    }
+    format!(" of [{}] ({})", want.join(","), parts.join("; "))
 }
 
 const MESH_EXTENSIONS: [&str; 4] = ["obj", "ply", "off", "stl"];
@@ -779,12 +835,78 @@ fn fit_control_mesh(
     }
 }
 
+/// The control mesh to fit from: the cage file given (with a warning when its genus is not
+/// the mesh's), or a cage built for the mesh.
+fn fit_start(
+    a: &FitArgs,
+    mesh: &cagegen::TriMesh,
+) -> Result<cagegen::subdiv::ControlMesh, Failure> {
+    use cagegen::subdiv::ControlMesh;
+    let Some(path) = &a.cage else {
+        let opts = cagegen::CageOptions::default().with_target_vertices(a.cage_vertices);
+        let c = cagegen::cage(mesh, &opts).map_err(|e| lib_failure(&a.mesh, e))?;
+        if let Some(out) = &a.save_cage {
+            io::write_mesh(out, &c.mesh.positions, Faces::Triangles(&c.mesh.triangles))
+                .map_err(bad_input)?;
+        }
+        if !a.quiet {
+            eprintln!(
+                "{}: fitting from a cage of {} vertices, genus {} ({:.2} s)",
+                a.mesh.display(),
+                c.mesh.positions.len(),
+                total_genus(&c.mesh).map_or("?".into(), |g| g.to_string()),
+                c.report.seconds.total
+            );
+        }
+        return Ok(ControlMesh::Triangles {
+            positions: c.mesh.positions,
+            triangles: c.mesh.triangles,
+        });
+    };
+    let control = fit_control_mesh(path, &a.scheme)?;
+    let as_mesh = cagegen::TriMesh::new(control.positions().to_vec(), control_triangles(&control));
+    if let (Some(gc), Some(gm)) = (total_genus(&as_mesh), total_genus(mesh)) {
+        if gc != gm {
+            eprintln!(
+                "warning: {} has genus {gc} and {} genus {gm}: the fitted surface cannot have the mesh's topology (leave out --cage to fit from a cage of the mesh's genus)",
+                path.display(),
+                a.mesh.display()
+            );
+        }
+    }
+    Ok(control)
+}
+
+/// The summed genus of a mesh's components, when each is a closed manifold.
+fn total_genus(m: &cagegen::TriMesh) -> Option<i64> {
+    let f = cagegen::facts(m);
+    if !f.watertight {
+        return None;
+    }
+    f.per_component.iter().map(|p| p.genus).sum()
+}
+
+/// A control mesh's faces as triangles (quads split).
+fn control_triangles(c: &cagegen::subdiv::ControlMesh) -> Vec<[u32; 3]> {
+    use cagegen::subdiv::ControlMesh;
+    match c {
+        ControlMesh::Triangles { triangles, .. } => triangles.clone(),
+        ControlMesh::Quads { quads, .. } => cagegen::stages::split_quads(quads),
+    }
+}
+
 fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
     use cagegen::subdiv::{self, FitOptions, SubdivError};
-    let inputs = [a.mesh.as_path(), a.cage.as_path()];
-    for out in [Some(&a.output), a.control.as_ref(), a.report.as_ref()]
-        .into_iter()
-        .flatten()
+    let mut inputs = vec![a.mesh.as_path()];
+    inputs.extend(a.cage.as_deref());
+    for out in [
+        Some(&a.output),
+        a.control.as_ref(),
+        a.report.as_ref(),
+        a.save_cage.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
     {
         guard_output(out, &inputs)?;
     }
@@ -795,7 +917,8 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
         )));
     }
     let mesh = read(&a.mesh)?;
-    let control = fit_control_mesh(&a.cage, &a.scheme)?;
+    let control = fit_start(a, &mesh)?;
+    let cage_path = a.cage.as_ref().unwrap_or(&a.mesh);
     let scheme = match control.scheme() {
         subdiv::Scheme::Loop => "loop",
         subdiv::Scheme::CatmullClark => "catmull-clark",
@@ -806,12 +929,12 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
         .with_smoothness(a.smoothness);
     let r = subdiv::fit(&mesh, &control, &opts).map_err(|e| {
         let (code, path) = match e {
-            SubdivError::Bug { .. } => (3, &a.cage),
+            SubdivError::Bug { .. } => (3, cage_path),
             SubdivError::EmptyMesh
             | SubdivError::MeshVertexOutOfRange { .. }
             | SubdivError::NonFiniteMesh(_)
             | SubdivError::FlatMesh => (2, &a.mesh),
-            _ => (2, &a.cage),
+            _ => (2, cage_path),
         };
         Failure {
             code,
@@ -857,7 +980,7 @@ fn write_fit(
     if let Some(path) = &a.report {
         let v = serde_json::json!({
             "mesh_file": a.mesh.display().to_string(),
-            "cage_file": a.cage.display().to_string(),
+            "cage_file": a.cage.as_ref().or(a.save_cage.as_ref()).map(|p| p.display().to_string()),
             "output_file": a.output.display().to_string(),
             "control_file": a.control.as_ref().map(|p| p.display().to_string()),
             "scheme": scheme,

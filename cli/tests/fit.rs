@@ -180,3 +180,71 @@ fn bad_fit_input_names_the_file() {
     let r = run(&["fit", m, "--cage", tri.to_str().unwrap(), "-o", m]);
     assert_eq!(r.status.code(), Some(2), "{}", text(&r));
 }
+
+/// The sample elk shipped in the repository (genus 1).
+fn elk() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/elk.off"))
+}
+
+#[test]
+fn without_a_cage_fit_builds_one_of_the_meshs_genus_and_warns_about_a_wrong_one() {
+    let d = scratch("nocage");
+    let (elk, fitted, cage, report) = (
+        elk(),
+        d.join("fitted.obj"),
+        d.join("cage.obj"),
+        d.join("fit.json"),
+    );
+    let o = run(&[
+        "fit",
+        elk.to_str().unwrap(),
+        "--levels",
+        "1",
+        "--cage-vertices",
+        "150",
+        "--save-cage",
+        cage.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+        "-o",
+        fitted.to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{t}");
+    assert!(!t.contains("warning"), "{t}");
+    let c = cagegen::io::read_mesh(&cage).unwrap();
+    assert_eq!(c.positions.len(), 150);
+    assert_eq!(cagegen::facts(&c).genus, Some(1));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(r["max_error"].as_f64().unwrap() < 0.1, "{r}");
+    assert!(cagegen::io::read_mesh(&fitted).unwrap().positions.len() > c.positions.len());
+
+    // The paper's plain 16^3 cage of the elk has genus 3: a fit from it is warned about.
+    let plain = d.join("plain.obj");
+    let o = run(&[
+        "cage",
+        elk.to_str().unwrap(),
+        "--plain",
+        "-q",
+        "-o",
+        plain.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let o = run(&[
+        "fit",
+        elk.to_str().unwrap(),
+        "--cage",
+        plain.to_str().unwrap(),
+        "--iterations",
+        "1",
+        "-o",
+        fitted.to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{t}");
+    assert!(
+        t.contains("warning") && t.contains("genus 3") && t.contains("genus 1"),
+        "{t}"
+    );
+}

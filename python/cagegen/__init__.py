@@ -211,6 +211,7 @@ def cage(
     smooth_iterations: int = 20,
     frame: str = "pca",
     max_resolution: int | None = None,
+    min_tunnel: float | None = None,
     quads: bool = False,
     progress: Callable[[str, float | None], object] | None = None,
 ) -> Cage:
@@ -222,14 +223,19 @@ def cage(
         resolution: voxels across the mesh's longest extent (16 when neither this nor
             ``sparse_factor`` is given).
         sparse_factor: the paper's cage/mesh vertex ratio; sets the resolution.
-        homeomorphic: raise the resolution until the cage has the mesh's genus. None takes
-            the library's default (``DEFAULT_OPTIONS["homeomorphic"]``).
+        homeomorphic: raise the resolution until the cage has the mesh's genus (for open and
+            non-manifold parts, the genus of the coarse closed voxel solid). None takes the
+            library's default, on (``DEFAULT_OPTIONS["homeomorphic"]``); False gives the
+            paper's plain voxel cage.
         target_vertices: simplify to exactly this many vertices.
         target_faces: simplify to exactly this many (an even number of) triangles.
         margin: smallest cage/mesh gap, as a fraction of the voxel edge, in (0, 0.2].
         smooth_iterations: constrained curvature-flow iterations (0: the voxel surface).
         frame: ``"pca"`` (principal axes) or ``"axis"`` (world axes).
         max_resolution: where the homeomorphic search stops; None takes the library's default.
+        min_tunnel: the narrowest tunnel the search must open, as a fraction of the bounding
+            box diagonal (None: the library's 0.005). Narrower ones it leaves closed are listed
+            in ``report["tunnels"]["closed"]``.
         quads: also return the voxel quads (``Cage.quads``).
         progress: called as ``progress(stage, fraction)`` when each stage starts (``stage`` a
             name such as ``"voxelize"`` or ``"simplify"``) and every few dozen collapses of the
@@ -266,6 +272,7 @@ def cage(
         _int("max_resolution", max_resolution, 1),
         _bool("quads", quads),
         progress,
+        min_tunnel=_float("min_tunnel", min_tunnel),
     )
     rep = json.loads(report)
     return Cage(vertices=out_v, faces=out_f, valid=bool(rep["valid"]), report=rep, quads=out_q)

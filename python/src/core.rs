@@ -79,6 +79,7 @@ fn option_keyword(option: &str) -> &'static str {
         "resolution" => "resolution",
         "sparse_factor" => "sparse_factor",
         "max_resolution" => "max_resolution",
+        "min_tunnel" => "min_tunnel",
         "quads" => "quads",
         "target_faces" => "target_faces",
         "target_vertices" | "targets" => "target_vertices",
@@ -149,6 +150,7 @@ pub struct CageArgs {
     pub smooth_iterations: Option<usize>,
     pub frame: Option<String>,
     pub max_resolution: Option<usize>,
+    pub min_tunnel: Option<f64>,
     pub quads: Option<bool>,
 }
 
@@ -192,6 +194,9 @@ fn cage_options(a: &CageArgs) -> Result<CageOptions> {
                 ))
             }
         });
+    }
+    if let Some(f) = a.min_tunnel {
+        o = o.with_min_tunnel(f);
     }
     if let Some(n) = a.max_resolution {
         o = o.with_max_resolution(n);

@@ -163,7 +163,8 @@ type CageResult<'py> = (
 /// A cage: (vertices, faces, quads or None, report JSON). `None` options keep the defaults.
 #[pyfunction]
 #[pyo3(signature = (vertices, faces, resolution, sparse_factor, homeomorphic, target_vertices,
-    target_faces, margin, smooth_iterations, frame, max_resolution, quads, progress=None))]
+    target_faces, margin, smooth_iterations, frame, max_resolution, quads, progress=None,
+    min_tunnel=None))]
 #[allow(clippy::too_many_arguments)]
 fn cage<'py>(
     py: Python<'py>,
@@ -180,6 +181,7 @@ fn cage<'py>(
     max_resolution: Option<usize>,
     quads: Option<bool>,
     progress: Option<Py<PyAny>>,
+    min_tunnel: Option<f64>,
 ) -> PyResult<CageResult<'py>> {
     let m = mesh(&vertices, &faces)?;
     let args = core::CageArgs {
@@ -192,6 +194,7 @@ fn cage<'py>(
         smooth_iterations,
         frame,
         max_resolution,
+        min_tunnel,
         quads,
     };
     // Called without the GIL: it takes the GIL back to look for a pending signal (Ctrl-C) and

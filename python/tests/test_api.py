@@ -409,6 +409,32 @@ def test_torus_genus_kept_homeomorphic():
     assert len(c.vertices) - len(c.faces) // 2 == 0
 
 
+def test_the_default_searches_for_the_genus_and_reports_the_tunnels():
+    # A thin torus: its hole closes in the plain cage at resolution 4.
+    v, f = torus(n=24, m=12)
+    default = cagegen.cage(v, f, resolution=4)
+    plain = cagegen.cage(v, f, resolution=4, homeomorphic=False)
+    assert default.report["options"]["homeomorphic"] is True
+    assert default.report["topology_matches"], default.report["topology"]
+    assert default.report["resolution"] > 4
+    assert plain.report["resolutions_tried"] == [4]
+    assert not plain.report["topology_matches"], "the premise: resolution 4 closes the hole"
+    t = plain.report["tunnels"]
+    assert t["limited_by"] == "plain"
+    closed = sum(c["count"] for c in t["closed"])
+    want = sum(c["mesh_genus"] for c in plain.report["topology"])
+    got = sum(c["cage_genus"] for c in plain.report["topology"])
+    assert closed == want - got
+    # min_tunnel is checked and named.
+    with pytest.raises(cagegen.OptionError) as e:
+        cagegen.cage(v, f, min_tunnel=-1.0)
+    assert e.value.option == "min_tunnel"
+    # Asking only for tunnels as wide as the whole mesh leaves the hole out, and says so.
+    loose = cagegen.cage(v, f, resolution=4, min_tunnel=1.0)
+    assert loose.report["tunnels"]["limited_by"] == "min_tunnel"
+    assert loose.report["resolution"] <= loose.report["tunnels"]["ceiling"]
+
+
 def test_stubs_cover_the_compiled_module():
     import ast
     from importlib import resources

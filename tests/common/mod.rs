@@ -218,3 +218,108 @@ impl Rng {
         (self.next_u64() % n as u64) as usize
     }
 }
+
+/// A plate of `nx` by `ny` unit cells, `thickness` thick, with a square through-hole at each
+/// cell of `holes` (no two holes may touch, even at a corner, or an edge would be shared by
+/// four faces). Closed, outward, manifold, genus `holes.len()`; vertices on the integer grid.
+pub fn drilled_plate(nx: usize, ny: usize, thickness: f64, holes: &[(usize, usize)]) -> TriMesh {
+    let hole: std::collections::HashSet<(usize, usize)> = holes.iter().copied().collect();
+    let solid = |i: i64, j: i64| {
+        i >= 0
+            && j >= 0
+            && (i as usize) < nx
+            && (j as usize) < ny
+            && !hole.contains(&(i as usize, j as usize))
+    };
+    let mut m = TriMesh::default();
+    let mut ids: HashMap<(usize, usize, usize), u32> = HashMap::new();
+    let mut v = |i: usize, j: usize, z: usize, m: &mut TriMesh| {
+        *ids.entry((i, j, z)).or_insert_with(|| {
+            m.positions.push([i as f64, j as f64, z as f64 * thickness]);
+            m.positions.len() as u32 - 1
+        })
+    };
+    for i in 0..nx {
+        for j in 0..ny {
+            if !solid(i as i64, j as i64) {
+                continue;
+            }
+            let c = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+            let top = c.map(|(a, b)| v(a, b, 1, &mut m));
+            let bot = c.map(|(a, b)| v(a, b, 0, &mut m));
+            m.triangles
+                .extend([[top[0], top[1], top[2]], [top[0], top[2], top[3]]]);
+            m.triangles
+                .extend([[bot[0], bot[2], bot[1]], [bot[0], bot[3], bot[2]]]);
+            // A wall on each side that borders a hole or the outside.
+            for (di, dj, p, q) in [(1, 0, 1, 2), (-1, 0, 3, 0), (0, 1, 2, 3), (0, -1, 0, 1)] {
+                if !solid(i as i64 + di, j as i64 + dj) {
+                    m.triangles
+                        .extend([[bot[p], bot[q], top[q]], [bot[p], top[q], top[p]]]);
+                }
+            }
+        }
+    }
+    m
+}
+
+/// `k` holes spread evenly over an `nx` by `ny` plate, none touching another or the rim.
+pub fn spread_holes(nx: usize, ny: usize, k: usize) -> Vec<(usize, usize)> {
+    let cols = ((k * nx) as f64 / ny as f64).sqrt().ceil().max(1.0) as usize;
+    let rows = k.div_ceil(cols);
+    (0..k)
+        .map(|h| {
+            let (r, c) = (h / cols, h % cols);
+            let x = ((c as f64 + 0.5) * nx as f64 / cols as f64) as usize;
+            let y = ((r as f64 + 0.5) * ny as f64 / rows as f64) as usize;
+            (x, y)
+        })
+        .collect()
+}
+
+/// A chain of `k` interlinked rings (tori of radii `big`, `small`), alternately in the xz
+/// and xy planes, each threaded through the last: `k` components of genus 1.
+pub fn ring_chain(k: usize, big: f64, small: f64) -> TriMesh {
+    let mut m = TriMesh::default();
+    for r in 0..k {
+        let mut t = torus(big, small, 48, 12);
+        for p in &mut t.positions {
+            // Odd rings stand up (in the xz plane) so that they pass through their neighbours.
+            if r % 2 == 1 {
+                *p = [p[0], p[2], p[1]];
+            }
+            p[0] += r as f64 * 1.5 * big;
+        }
+        if r % 2 == 1 {
+            // The swap of y and z mirrors the ring; turn its faces back outward.
+            for f in &mut t.triangles {
+                f.swap(1, 2);
+            }
+        }
+        m = concat(&m, &t);
+    }
+    m
+}
+
+/// A unit sphere with `k` handles: tori of radii `big`, `small` centred on the sphere's
+/// surface, half sunk into it. One cage component holds the sphere and the tori, and the
+/// union's genus is `k`.
+pub fn sphere_with_handles(k: usize, big: f64, small: f64) -> TriMesh {
+    let mut m = icosphere(3, 1.0, [0.0; 3]);
+    for h in 0..k {
+        // Handles around the equator, each ring in the plane through the sphere's axis.
+        let a = 2.0 * PI * h as f64 / k as f64;
+        let (c, s) = (a.cos(), a.sin());
+        let mut t = torus(big, small, 48, 12);
+        for p in &mut t.positions {
+            // The torus lies in the xy plane; stand it in the plane spanned by the radial
+            // direction (c, s, 0) and z, then move its centre onto the sphere.
+            // (x, y, z) -> x along the radial direction, y along z, z along the tangent
+            // (s, -c, 0): a rotation, so the faces stay outward.
+            let (x, y, z) = (p[0], p[1], p[2]);
+            *p = [x * c + z * s + c, x * s - z * c + s, y];
+        }
+        m = concat(&m, &t);
+    }
+    m
+}

@@ -1,0 +1,179 @@
+//! Topology by default (issue 18): the default cage has the mesh's genus, tunnels narrower
+//! than `min_tunnel` are left out and reported, open sheets get one shell. Hard cases built in
+//! code: drilled plates, a chain of rings, a sphere with handles, an open sheet.
+
+mod common;
+use cagegen::{cage, check, facts, CageOptions, CheckOptions, GenusSource, Limit, TriMesh};
+
+/// The cage's total genus, after checking that it is valid for the mesh.
+fn valid_genus(mesh: &TriMesh, c: &cagegen::Cage) -> i64 {
+    let r = check(mesh, &c.mesh, &CheckOptions::default());
+    assert!(r.valid, "invalid cage: {:?}", r.failures);
+    facts(&c.mesh)
+        .per_component
+        .iter()
+        .map(|p| p.genus.expect("manifold cage"))
+        .sum()
+}
+
+#[test]
+fn the_generators_build_what_they_say() {
+    let plate = common::drilled_plate(30, 20, 2.0, &common::spread_holes(30, 20, 6));
+    let f = facts(&plate);
+    assert!(f.watertight && f.manifold && f.oriented, "{f:?}");
+    assert_eq!((f.components, f.genus), (1, Some(6)));
+    let chain = facts(&common::ring_chain(4, 1.0, 0.15));
+    assert!(chain.watertight && chain.oriented);
+    assert_eq!(chain.components, 4);
+    assert!(chain.per_component.iter().all(|p| p.genus == Some(1)));
+    let handles = common::sphere_with_handles(5, 0.4, 0.08);
+    assert!(handles.signed_volume() > 0.0, "the parts face outward");
+    assert_eq!(facts(&handles).components, 6);
+}
+
+#[test]
+fn the_default_cage_of_a_drilled_plate_has_a_handle_per_hole() {
+    // Holes of 1/30 of the plate's length: well above the default half percent.
+    let plate = common::drilled_plate(30, 20, 2.0, &common::spread_holes(30, 20, 6));
+    let c = cage(&plate, &CageOptions::default()).unwrap();
+    assert_eq!(valid_genus(&plate, &c), 6, "{:?}", c.report.topology);
+    assert!(c.report.topology_matches && c.report.tunnels.closed.is_empty());
+    assert!(
+        c.report.resolution > 16,
+        "the default searched: {:?}",
+        c.report.resolutions_tried
+    );
+    // The paper's plain voxel cage, asked for, closes them.
+    let plain = cage(&plate, &CageOptions::default().with_homeomorphic(false)).unwrap();
+    assert_eq!(plain.report.resolutions_tried, [16]);
+    assert!(valid_genus(&plate, &plain) < 6);
+    assert_eq!(plain.report.tunnels.limited_by, Limit::Plain);
+}
+
+#[test]
+fn tunnels_narrower_than_min_tunnel_are_left_closed_and_reported() {
+    let plate = common::drilled_plate(30, 20, 2.0, &common::spread_holes(30, 20, 6));
+    // One cell is 2.8 % of the diagonal (about 36); asking only for tunnels of 10 % leaves the
+    // holes out.
+    let opts = CageOptions::default().with_min_tunnel(0.1);
+    let c = cage(&plate, &opts).unwrap();
+    let g = valid_genus(&plate, &c);
+    let t = &c.report.tunnels;
+    assert!(g < 6, "genus {g}");
+    assert_eq!(t.limited_by, Limit::MinTunnel);
+    assert!((t.required_width - 0.1 * t.diagonal).abs() < 1e-12 * t.diagonal);
+    let closed: i64 = t.closed.iter().map(|c| c.count).sum();
+    assert_eq!(closed, 6 - g, "{t:?}");
+    // The holes (one unit wide) are narrower than what the cage is sure to open, and the
+    // report says where: the closed component's box holds the plate.
+    assert!(t.opened_width > 1.0, "{t:?}");
+    let b = t.closed[0].bounds;
+    assert!(
+        b[0][0] <= 0.0 && b[1][0] >= 30.0 && b[0][1] <= 0.0 && b[1][1] >= 20.0,
+        "{b:?}"
+    );
+    // The search stopped at the ceiling the width sets, and returned the coarsest cage that
+    // was as near the genus.
+    assert!(c.report.resolutions_tried.iter().all(|&n| n <= t.ceiling));
+    assert!(!c.report.topology_matches);
+}
+
+#[test]
+fn a_target_keeps_every_hole_at_an_exact_count() {
+    let plate = common::drilled_plate(30, 20, 2.0, &common::spread_holes(30, 20, 6));
+    let c = cage(&plate, &CageOptions::default().with_target_vertices(120)).unwrap();
+    assert_eq!(c.mesh.positions.len(), 120);
+    assert_eq!(valid_genus(&plate, &c), 6);
+}
+
+#[test]
+fn a_chain_of_rings_keeps_every_ring() {
+    let chain = common::ring_chain(4, 1.0, 0.15);
+    let c = cage(&chain, &CageOptions::default()).unwrap();
+    assert!(c.report.topology_matches, "{:?}", c.report.topology);
+    assert_eq!(valid_genus(&chain, &c), 4);
+}
+
+#[test]
+fn a_sphere_with_handles_keeps_every_handle() {
+    let m = common::sphere_with_handles(5, 0.4, 0.08);
+    let c = cage(&m, &CageOptions::default()).unwrap();
+    assert!(c.report.topology_matches, "{:?}", c.report.topology);
+    assert_eq!(valid_genus(&m, &c), 5);
+}
+
+/// An open hemisphere: a sheet with one boundary loop.
+fn hemisphere() -> TriMesh {
+    let s = common::sphere([0.0; 3], 1.0, 24);
+    let keep: Vec<[u32; 3]> = s
+        .triangles
+        .iter()
+        .copied()
+        .filter(|t| t.iter().all(|&i| s.positions[i as usize][2] > -0.05))
+        .collect();
+    TriMesh::new(s.positions, keep)
+}
+
+#[test]
+fn an_open_sheet_gets_one_shell_of_the_coarse_solids_genus() {
+    let sheet = hemisphere();
+    let f = facts(&sheet);
+    assert!(!f.watertight && f.boundary_loops == 1, "{f:?}");
+    for opts in [
+        CageOptions::default(),
+        CageOptions::default().with_target_vertices(100),
+    ] {
+        let c = cage(&sheet, &opts).unwrap();
+        assert_eq!(facts(&c.mesh).components, 1);
+        assert_eq!(
+            valid_genus(&sheet, &c),
+            0,
+            "{:?}",
+            c.report.resolutions_tried
+        );
+        assert_eq!(c.report.topology[0].genus_from, GenusSource::CoarseSolid);
+        assert!(c.report.topology_matches);
+    }
+}
+
+#[test]
+fn the_damaged_bunny_gets_genus_zero_cages_at_250_vertices() {
+    let Some(dir) = common::shared_meshes() else {
+        return;
+    };
+    let mesh = cagegen::io::read_mesh(&dir.join("bunny.ply")).unwrap();
+    assert_eq!(
+        facts(&mesh).genus,
+        None,
+        "non-manifold: no genus of its own"
+    );
+    let c = cage(&mesh, &CageOptions::default().with_target_vertices(250)).unwrap();
+    assert_eq!(c.mesh.positions.len(), 250);
+    assert_eq!(
+        valid_genus(&mesh, &c),
+        0,
+        "{:?}",
+        c.report.resolutions_tried
+    );
+    assert_eq!(facts(&c.mesh).components, 1);
+}
+
+/// Issue 18's part: two dozen through-holes of 1 % of the part's length (genus 24). Slow
+/// (resolution 260; the target run simplifies from about 95k vertices): run with
+/// `cargo test --release --test topology -- --ignored`.
+#[test]
+#[ignore]
+fn a_part_with_two_dozen_small_holes_gets_all_of_them() {
+    let plate = common::drilled_plate(100, 60, 5.0, &common::spread_holes(100, 60, 24));
+    assert_eq!(facts(&plate).genus, Some(24));
+    let c = cage(&plate, &CageOptions::default()).unwrap();
+    assert_eq!(
+        valid_genus(&plate, &c),
+        24,
+        "{:?}",
+        c.report.resolutions_tried
+    );
+    let t = cage(&plate, &CageOptions::default().with_target_vertices(1000)).unwrap();
+    assert_eq!(t.mesh.positions.len(), 1000);
+    assert_eq!(valid_genus(&plate, &t), 24);
+}
