@@ -94,7 +94,11 @@ fn child(mesh_path: &Path, resolution: usize, subdivide_levels: usize, runs: usi
     std::fs::create_dir_all(&dir).unwrap();
     let ply = dir.join("input.ply");
     write_mesh(&ply, &mesh.positions, Faces::Triangles(&mesh.triangles)).unwrap();
-    let opts = CageOptions::default().with_resolution(resolution);
+    // The stage timings are of one grid: the paper's plain cage at this resolution, without the
+    // genus search the default adds.
+    let opts = CageOptions::default()
+        .with_resolution(resolution)
+        .with_homeomorphic(false);
     let mut stages: Vec<(&str, Vec<f64>)> = [
         "read",
         "prepare",
@@ -209,7 +213,7 @@ fn check_only(mesh_path: &Path, resolution: usize, subdivide_levels: usize, runs
     for _ in 0..subdivide_levels {
         mesh = subdivide(&mesh);
     }
-    let c = cage(&mesh, &CageOptions::default().with_resolution(resolution)).expect("cage");
+    let c = cage(&mesh, &CageOptions::default().with_resolution(resolution).with_homeomorphic(false)).expect("cage");
     let opts = cagegen::CheckOptions::default().with_margin(c.report.margin);
     let (mut times, mut cpu) = (Vec::new(), Vec::new());
     for _ in 0..runs {

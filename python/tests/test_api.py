@@ -65,7 +65,11 @@ def test_elk_default_cage_valid(elk):
     v, f = elk
     c = cagegen.cage(v, f)
     assert c.valid
-    assert c.report["resolution"] == 16
+    # The default searches for the genus: the elk (genus 1) is matched at 19, above the 16 the
+    # search starts at.
+    assert c.report["resolutions_tried"][0] == 16
+    assert c.report["topology_matches"]
+    assert sum(t["cage_genus"] for t in c.report["topology"]) == 1
     assert_valid(v, f, c)
 
 
