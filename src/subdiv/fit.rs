@@ -713,7 +713,7 @@ impl<'a> LevelSystem<'a> {
         row: &mut Vec<(u32, f64)>,
         v: Vec<DVec3>,
     ) -> Result<Vec<DVec3>, SubdivError> {
-        let (b, foot_normals) = self.pull_feet(index, on_surface, row);
+        let (b, foot_normals) = self.pull_feet(index, on_surface, row)?;
         let (a, targets, metric, wa, wb) = (
             &self.stencils.matrix,
             self.targets,
@@ -773,10 +773,10 @@ impl<'a> LevelSystem<'a> {
         index: &SurfaceIndex,
         on_surface: &[Hit],
         row: &mut Vec<(u32, f64)>,
-    ) -> (SparseMatrix, Vec<DVec3>) {
+    ) -> Result<(SparseMatrix, Vec<DVec3>), SubdivError> {
         let a = &self.stencils.matrix;
         let pulling = &self.targets.pulling;
-        let mut feet = RowBuilder::new(self.nc, pulling.len());
+        let mut feet = RowBuilder::new(self.nc);
         let mut foot_normals = Vec::with_capacity(pulling.len());
         self.system.reset_to_fixed();
         for &k in pulling {
@@ -792,7 +792,7 @@ impl<'a> LevelSystem<'a> {
             feet.push_row(row);
             foot_normals.push(hit.normal);
         }
-        (feet.finish(), foot_normals)
+        Ok((feet.finish()?, foot_normals))
     }
 }
 
@@ -958,7 +958,7 @@ fn uniform_laplacian(control: &ControlMesh) -> Result<SparseMatrix, SubdivError>
                 .collect()
         })
         .collect();
-    Ok(SparseMatrix::from_rows(n, rows))
+    SparseMatrix::from_rows(n, rows)
 }
 
 /// The lower triangle of the point-to-point normal matrix `P = wa A^T A + wb B^T B + wl L^T L`

@@ -99,7 +99,8 @@ pub enum SubdivError {
     #[error("option {0} is out of range")]
     BadOption(&'static str),
     /// Subdivision would make more vertices or faces than `u32` indices can address (the
-    /// payload is the count, or `usize::MAX` when it overflows).
+    /// payload is the count, or `usize::MAX` when it overflows or when a [`SparseMatrix`] would
+    /// need `2^31` rows or entries or more).
     #[error("subdivision would make {0} vertices or faces, more than u32 indices can address")]
     TooLarge(usize),
     /// The normal equations of a level are singular (possible only with `smoothness` 0).
@@ -187,10 +188,7 @@ pub fn loop_limit_matrix(
     triangles: &[[u32; 3]],
     vertex_count: usize,
 ) -> Result<SparseMatrix, SubdivError> {
-    Ok(schemes::loop_limit(&Topology::new(
-        triangles,
-        vertex_count,
-    )?))
+    schemes::loop_limit(&Topology::new(triangles, vertex_count)?)
 }
 
 /// Catmull-Clark subdivision of a quad mesh, `levels` steps, as one sparse matrix. At each step,
@@ -218,10 +216,7 @@ pub fn catmull_clark_limit_matrix(
     quads: &[[u32; 4]],
     vertex_count: usize,
 ) -> Result<SparseMatrix, SubdivError> {
-    Ok(schemes::catmull_clark_limit(
-        &Topology::new(quads, vertex_count)?,
-        quads,
-    ))
+    schemes::catmull_clark_limit(&Topology::new(quads, vertex_count)?, quads)
 }
 
 type StepFn<const N: usize> = fn(&Topology, &[[u32; N]]) -> Result<schemes::Step<N>, SubdivError>;
@@ -233,7 +228,7 @@ fn refine<const N: usize>(
     step: StepFn<N>,
 ) -> Result<Refinement<N>, SubdivError> {
     let mut r = Refinement {
-        matrix: SparseMatrix::identity(vertex_count),
+        matrix: SparseMatrix::try_identity(vertex_count)?,
         faces: faces.to_vec(),
         parents: (0..faces.len() as u32).collect(),
     };
@@ -245,7 +240,7 @@ fn refine<const N: usize>(
         r.matrix = if level == 0 {
             s.matrix
         } else {
-            s.matrix.mul(&r.matrix)
+            s.matrix.try_mul(&r.matrix)?
         };
         r.parents = s.parents.iter().map(|&p| r.parents[p as usize]).collect();
         r.faces = s.faces;
@@ -389,7 +384,7 @@ impl ControlMesh {
                 let r = loop_subdivision_matrix(triangles, n, levels)?;
                 let limit = loop_limit_matrix(&r.faces, r.matrix.rows())?;
                 LimitStencils {
-                    matrix: limit.mul(&r.matrix),
+                    matrix: limit.try_mul(&r.matrix)?,
                     triangles: r.faces,
                     parents: r.parents,
                 }
@@ -398,7 +393,7 @@ impl ControlMesh {
                 let r = catmull_clark_matrix(quads, n, levels)?;
                 let limit = catmull_clark_limit_matrix(&r.faces, r.matrix.rows())?;
                 LimitStencils {
-                    matrix: limit.mul(&r.matrix),
+                    matrix: limit.try_mul(&r.matrix)?,
                     triangles: split_quads(&r.faces),
                     parents: r.parents.iter().flat_map(|&p| [p, p]).collect(),
                 }

@@ -39,12 +39,13 @@ pub(crate) fn loop_beta(n: usize) -> f64 {
     (0.625 - c * c) / n
 }
 
-fn new_count(parts: &[usize]) -> Result<usize, SubdivError> {
+/// Refuses a step whose new vertices (the sum of `parts`) `u32` indices cannot address.
+fn check_count(parts: &[usize]) -> Result<(), SubdivError> {
     let total: usize = parts.iter().sum();
     if total > u32::MAX as usize - 1 {
         return Err(SubdivError::TooLarge(total));
     }
-    Ok(total)
+    Ok(())
 }
 
 /// Third corner of triangle `t` beside edge `(a, b)`.
@@ -57,8 +58,8 @@ fn opposite(tri: &[u32; 3], a: u32, b: u32) -> u32 {
 /// `(c, ca, bc)`, `(ab, bc, ca)`.
 pub(crate) fn loop_step(topo: &Topology, tris: &[[u32; 3]]) -> Result<Step<3>, SubdivError> {
     let n = topo.n;
-    let total = new_count(&[n, topo.edges.len()])?;
-    let mut b = RowBuilder::new(n, total);
+    check_count(&[n, topo.edges.len()])?;
+    let mut b = RowBuilder::new(n);
     let mut row = Vec::new();
     for v in 0..n {
         row.clear();
@@ -70,7 +71,7 @@ pub(crate) fn loop_step(topo: &Topology, tris: &[[u32; 3]]) -> Result<Step<3>, S
             row.push((v as u32, 1.0 - nb.len() as f64 * beta));
             row.extend(nb.iter().map(|&u| (u, beta)));
         }
-        b.push_row(&mut row);
+        b.push_row(&row);
     }
     for (e, &[p, q]) in topo.edges.iter().enumerate() {
         row.clear();
@@ -82,7 +83,7 @@ pub(crate) fn loop_step(topo: &Topology, tris: &[[u32; 3]]) -> Result<Step<3>, S
             let d = opposite(&tris[f1 as usize], p, q);
             row.extend([(p, 0.375), (q, 0.375), (c, 0.125), (d, 0.125)]);
         }
-        b.push_row(&mut row);
+        b.push_row(&row);
     }
     let mut faces = Vec::with_capacity(4 * tris.len());
     let mut parents = Vec::with_capacity(4 * tris.len());
@@ -93,16 +94,16 @@ pub(crate) fn loop_step(topo: &Topology, tris: &[[u32; 3]]) -> Result<Step<3>, S
         parents.extend([t as u32; 4]);
     }
     Ok(Step {
-        matrix: b.finish(),
+        matrix: b.finish()?,
         faces,
         parents,
     })
 }
 
 /// Loop limit positions of the mesh's own vertices.
-pub(crate) fn loop_limit(topo: &Topology) -> SparseMatrix {
+pub(crate) fn loop_limit(topo: &Topology) -> Result<SparseMatrix, SubdivError> {
     let n = topo.n;
-    let mut b = RowBuilder::new(n, n);
+    let mut b = RowBuilder::new(n);
     let mut row = Vec::new();
     for v in 0..n {
         row.clear();
@@ -115,7 +116,7 @@ pub(crate) fn loop_limit(topo: &Topology) -> SparseMatrix {
             row.push((v as u32, w * s));
             row.extend(nb.iter().map(|&u| (u, s)));
         }
-        b.push_row(&mut row);
+        b.push_row(&row);
     }
     b.finish()
 }
@@ -129,8 +130,8 @@ pub(crate) fn catmull_clark_step(
 ) -> Result<Step<4>, SubdivError> {
     let n = topo.n;
     let ne = topo.edges.len();
-    let total = new_count(&[n, ne, quads.len()])?;
-    let mut b = RowBuilder::new(n, total);
+    check_count(&[n, ne, quads.len()])?;
+    let mut b = RowBuilder::new(n);
     let mut row = Vec::new();
     for v in 0..n {
         row.clear();
@@ -148,7 +149,7 @@ pub(crate) fn catmull_clark_step(
                 row.extend(quads[f as usize].iter().map(|&u| (u, wf)));
             }
         }
-        b.push_row(&mut row);
+        b.push_row(&row);
     }
     for (e, &[p, q]) in topo.edges.iter().enumerate() {
         row.clear();
@@ -161,12 +162,12 @@ pub(crate) fn catmull_clark_step(
                 row.extend(quads[f as usize].iter().map(|&u| (u, 0.0625)));
             }
         }
-        b.push_row(&mut row);
+        b.push_row(&row);
     }
     for quad in quads {
         row.clear();
         row.extend(quad.iter().map(|&u| (u, 0.25)));
-        b.push_row(&mut row);
+        b.push_row(&row);
     }
     let mut faces = Vec::with_capacity(4 * quads.len());
     let mut parents = Vec::with_capacity(4 * quads.len());
@@ -179,16 +180,19 @@ pub(crate) fn catmull_clark_step(
         parents.extend([f as u32; 4]);
     }
     Ok(Step {
-        matrix: b.finish(),
+        matrix: b.finish()?,
         faces,
         parents,
     })
 }
 
 /// Catmull-Clark limit positions of the vertices of a quad mesh.
-pub(crate) fn catmull_clark_limit(topo: &Topology, quads: &[[u32; 4]]) -> SparseMatrix {
+pub(crate) fn catmull_clark_limit(
+    topo: &Topology,
+    quads: &[[u32; 4]],
+) -> Result<SparseMatrix, SubdivError> {
     let n = topo.n;
-    let mut b = RowBuilder::new(n, n);
+    let mut b = RowBuilder::new(n);
     let mut row = Vec::new();
     for v in 0..n {
         row.clear();
@@ -206,7 +210,7 @@ pub(crate) fn catmull_clark_limit(topo: &Topology, quads: &[[u32; 4]]) -> Sparse
                 }
             }
         }
-        b.push_row(&mut row);
+        b.push_row(&row);
     }
     b.finish()
 }
