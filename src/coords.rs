@@ -140,6 +140,7 @@ impl std::fmt::Display for Mismatch {
 
 /// Errors of coordinate computation, deformation and weight files.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum CoordsError {
     /// The cage has no faces.
     #[error("the cage has no faces")]
@@ -1482,7 +1483,7 @@ fn write_npy(path: &Path, n_points: usize, blocks: &[(&[f64], usize)]) -> Result
     })
     .map_err(|e| {
         let kind = match e.kind {
-            crate::io::IoErrorKind::Write(k) => k,
+            crate::io::IoErrorKind::Write { kind } => kind,
             _ => std::io::ErrorKind::Other,
         };
         CoordsError::Io {

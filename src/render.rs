@@ -278,6 +278,7 @@ impl std::fmt::Display for Role {
 
 /// Why a picture could not be made or saved.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum RenderError {
     /// Image size zero, above [`MAX_SIZE`], or below 2x2 for the 2x2 layout.
     #[error(
@@ -430,7 +431,7 @@ impl Image {
             (Err(e), None) => Err(RenderError::Io {
                 path: path.to_path_buf(),
                 source: match e.kind {
-                    crate::io::IoErrorKind::Write(k) => k.into(),
+                    crate::io::IoErrorKind::Write { kind } => kind.into(),
                     other => std::io::Error::other(other.to_string()),
                 },
             }),

@@ -611,21 +611,30 @@ fn error_cannot_open_and_unknown_extension() {
     let dir = TempDir::new("open");
     let missing = dir.0.join("missing.obj");
     let err = read_mesh(&missing).expect_err("missing");
-    assert_eq!(err.kind, IoErrorKind::Open(std::io::ErrorKind::NotFound));
+    assert_eq!(
+        err.kind,
+        IoErrorKind::Open {
+            kind: std::io::ErrorKind::NotFound
+        }
+    );
     assert!(err.to_string().contains("missing.obj"));
 
     let sub = dir.0.join("folder.off");
     std::fs::create_dir(&sub).expect("mkdir");
     let err = read_mesh(&sub).expect_err("a directory");
-    assert!(matches!(err.kind, IoErrorKind::Open(_)), "{err}");
+    assert!(matches!(err.kind, IoErrorKind::Open { .. }), "{err}");
 
     assert_eq!(
         read_err(&dir, "mesh.xyz", b"v 0 0 0\n"),
-        IoErrorKind::UnknownExtension("xyz".into())
+        IoErrorKind::UnknownExtension {
+            extension: "xyz".into()
+        }
     );
     assert_eq!(
         read_err(&dir, "noext", b"v 0 0 0\n"),
-        IoErrorKind::UnknownExtension(String::new())
+        IoErrorKind::UnknownExtension {
+            extension: String::new()
+        }
     );
 }
 
@@ -769,7 +778,7 @@ fn error_malformed_header_and_lines_with_line_numbers() {
     ));
     assert!(matches!(
         read_err(&dir, "bin.off", b"OFF BINARY\n"),
-        IoErrorKind::Unsupported(_)
+        IoErrorKind::Unsupported { .. }
     ));
 }
 
@@ -1009,14 +1018,24 @@ fn write_rejects_bad_input_and_leaves_nothing() {
         Faces::Triangles(&[[0, 1, 2]]),
     )
     .expect_err("extension");
-    assert_eq!(err.kind, IoErrorKind::UnknownExtension("xyz".into()));
+    assert_eq!(
+        err.kind,
+        IoErrorKind::UnknownExtension {
+            extension: "xyz".into()
+        }
+    );
     let err = write_mesh(
         &dir.0.join("no/such/folder/m.obj"),
         &positions,
         Faces::Triangles(&[[0, 1, 2]]),
     )
     .expect_err("missing folder");
-    assert_eq!(err.kind, IoErrorKind::Write(std::io::ErrorKind::NotFound));
+    assert_eq!(
+        err.kind,
+        IoErrorKind::Write {
+            kind: std::io::ErrorKind::NotFound
+        }
+    );
     assert!(dir.entries().is_empty(), "left: {:?}", dir.entries());
 }
 
@@ -1036,7 +1055,12 @@ fn write_atomic_replaces_whole_or_not_at_all() {
         Err(std::io::Error::other("disk full, say"))
     })
     .expect_err("closure failed");
-    assert_eq!(err.kind, IoErrorKind::Write(std::io::ErrorKind::Other));
+    assert_eq!(
+        err.kind,
+        IoErrorKind::Write {
+            kind: std::io::ErrorKind::Other
+        }
+    );
     assert_eq!(std::fs::read(&path).expect("read"), b"new content");
     assert_eq!(dir.entries(), vec!["report.json".to_string()]);
 

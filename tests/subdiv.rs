@@ -594,7 +594,7 @@ fn bad_control_meshes_are_refused() {
     );
     assert_eq!(
         loop_subdivision_matrix(&[[0, 1, 1]], 3, 1).err(),
-        Some(SubdivError::DegenerateFace(0))
+        Some(SubdivError::DegenerateFace { face: 0 })
     );
     assert_eq!(
         loop_subdivision_matrix(&[], 0, 1).err(),
@@ -615,7 +615,7 @@ fn bad_control_meshes_are_refused() {
     );
     assert_eq!(
         loop_subdivision_matrix(&bowtie, 7, 1).err(),
-        Some(SubdivError::NonManifoldVertex(0))
+        Some(SubdivError::NonManifoldVertex { vertex: 0 })
     );
     // One face flipped.
     let mut flipped = t.triangles.clone();
@@ -626,7 +626,7 @@ fn bad_control_meshes_are_refused() {
     ));
     assert_eq!(
         loop_limit_matrix(&t.triangles, 5).err(),
-        Some(SubdivError::UnreferencedVertex(4))
+        Some(SubdivError::UnreferencedVertex { vertex: 4 })
     );
     let (p, mut q) = cube_quads();
     q.push(q[0]);
@@ -641,7 +641,7 @@ fn bad_control_meshes_are_refused() {
     nan.positions_mut()[2][1] = f64::NAN;
     assert_eq!(
         fit(&t, &nan, &FitOptions::default()).err(),
-        Some(SubdivError::NonFiniteControl(2))
+        Some(SubdivError::NonFiniteControl { vertex: 2 })
     );
     let good = ControlMesh::Triangles {
         positions: t.positions.clone(),
@@ -653,7 +653,9 @@ fn bad_control_meshes_are_refused() {
     );
     assert_eq!(
         fit(&t, &good, &FitOptions::default().with_sample_levels(0)).err(),
-        Some(SubdivError::BadOption("sample_levels"))
+        Some(SubdivError::BadOption {
+            option: "sample_levels"
+        })
     );
     assert_eq!(
         fit(
@@ -662,7 +664,9 @@ fn bad_control_meshes_are_refused() {
             &FitOptions::default().with_tangential_weight(0.0)
         )
         .err(),
-        Some(SubdivError::BadOption("tangential_weight"))
+        Some(SubdivError::BadOption {
+            option: "tangential_weight"
+        })
     );
     let bad_mesh = TriMesh::new(t.positions.clone(), vec![[0, 1, 9]]);
     assert_eq!(

@@ -809,7 +809,7 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
             SubdivError::Bug { .. } => (3, &a.cage),
             SubdivError::EmptyMesh
             | SubdivError::MeshVertexOutOfRange { .. }
-            | SubdivError::NonFiniteMesh(_)
+            | SubdivError::NonFiniteMesh { .. }
             | SubdivError::FlatMesh => (2, &a.mesh),
             _ => (2, &a.cage),
         };

@@ -99,12 +99,12 @@ fn coords_failure(what: &str, e: CoordsError) -> Failure {
 fn subdiv_failure(e: SubdivError) -> Failure {
     let (kind, what) = match e {
         SubdivError::Bug { .. } => (Kind::Internal, "fit"),
-        SubdivError::BadOption(name) => (Kind::BadOption(fit_keyword(name)), "fit"),
+        SubdivError::BadOption { option } => (Kind::BadOption(fit_keyword(option)), "fit"),
         SubdivError::EmptyMesh
         | SubdivError::MeshVertexOutOfRange { .. }
-        | SubdivError::NonFiniteMesh(_)
+        | SubdivError::NonFiniteMesh { .. }
         | SubdivError::FlatMesh => (Kind::Mesh, "mesh"),
-        SubdivError::TooLarge(_) => (Kind::BadOption("levels"), "fit"),
+        SubdivError::TooLarge { .. } => (Kind::BadOption("levels"), "fit"),
         SubdivError::Singular { .. } => (Kind::BadOption("smoothness"), "fit"),
         _ => (Kind::Mesh, "cage"),
     };

@@ -193,17 +193,29 @@ pub struct IoError {
 #[non_exhaustive]
 pub enum IoErrorKind {
     /// The file could not be opened (missing, not permitted, a directory, ...).
-    #[error("cannot open: {0}")]
-    Open(io::ErrorKind),
+    #[error("cannot open: {kind}")]
+    Open {
+        /// The I/O error kind.
+        kind: io::ErrorKind,
+    },
     /// Reading failed after the file was opened.
-    #[error("cannot read: {0}")]
-    Read(io::ErrorKind),
+    #[error("cannot read: {kind}")]
+    Read {
+        /// The I/O error kind.
+        kind: io::ErrorKind,
+    },
     /// Creating, writing or renaming the output failed.
-    #[error("cannot write: {0}")]
-    Write(io::ErrorKind),
-    /// The extension names no supported format; carries the extension (empty if none).
-    #[error("unknown mesh extension {0:?} (expected .obj, .ply, .off or .stl)")]
-    UnknownExtension(String),
+    #[error("cannot write: {kind}")]
+    Write {
+        /// The I/O error kind.
+        kind: io::ErrorKind,
+    },
+    /// The extension names no supported format.
+    #[error("unknown mesh extension {extension:?} (expected .obj, .ply, .off or .stl)")]
+    UnknownExtension {
+        /// The extension, without the dot (empty if none).
+        extension: String,
+    },
     /// The file has no bytes at all.
     #[error("the file is empty")]
     Empty,
@@ -289,8 +301,11 @@ pub enum IoErrorKind {
         count: u64,
     },
     /// A valid file using a feature this reader does not handle (binary OFF, 4D OFF, ...).
-    #[error("unsupported: {0}")]
-    Unsupported(String),
+    #[error("unsupported: {feature}")]
+    Unsupported {
+        /// The feature.
+        feature: String,
+    },
 }
 
 fn at_line(line: Option<u64>) -> String {
@@ -322,7 +337,7 @@ fn truncated(what: &str, read: u64, expected: u64) -> Kind {
 }
 
 fn read_err(e: io::Error) -> Kind {
-    Kind::Read(e.kind())
+    Kind::Read { kind: e.kind() }
 }
 
 fn absurd(what: &str, count: u64, bytes: u64) -> Kind {
@@ -381,10 +396,14 @@ pub fn read_polygons(path: &Path) -> Result<PolyMesh, IoError> {
         kind,
     };
     let format = Format::from_path(path).ok_or_else(|| err(unknown_extension(path)))?;
-    let file = File::open(path).map_err(|e| err(Kind::Open(e.kind())))?;
-    let meta = file.metadata().map_err(|e| err(Kind::Open(e.kind())))?;
+    let file = File::open(path).map_err(|e| err(Kind::Open { kind: e.kind() }))?;
+    let meta = file
+        .metadata()
+        .map_err(|e| err(Kind::Open { kind: e.kind() }))?;
     if meta.is_dir() {
-        return Err(err(Kind::Open(io::ErrorKind::IsADirectory)));
+        return Err(err(Kind::Open {
+            kind: io::ErrorKind::IsADirectory,
+        }));
     }
     read_any(
         BufReader::with_capacity(BUF_BYTES, file),
@@ -410,7 +429,7 @@ fn unknown_extension(path: &Path) -> Kind {
         .extension()
         .map(|e| e.to_string_lossy().into_owned())
         .unwrap_or_default();
-    Kind::UnknownExtension(ext)
+    Kind::UnknownExtension { extension: ext }
 }
 
 /// `len` is the total byte count of the source; header counts are checked against it.
@@ -525,7 +544,7 @@ pub fn write_mesh_to(
     let mut w = io::BufWriter::with_capacity(BUF_BYTES, w);
     write::encode(&mut w, format, positions, faces, options)
         .and_then(|()| w.flush())
-        .map_err(|e| err(Kind::Write(e.kind())))
+        .map_err(|e| err(Kind::Write { kind: e.kind() }))
 }
 
 /// True when `a` and `b` name the same existing file (after resolving symbolic links and `..`;

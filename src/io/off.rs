@@ -45,7 +45,9 @@ fn read_header<R: BufRead>(lines: &mut Lines<R>) -> Result<(u64, u64), Kind> {
         .first()
         .is_some_and(|t| t.eq_ignore_ascii_case(b"BINARY"))
     {
-        return Err(Kind::Unsupported("binary OFF".into()));
+        return Err(Kind::Unsupported {
+            feature: "binary OFF".into(),
+        });
     }
     let (nv, nf) = if counts.is_empty() {
         let (line, text) = lines
@@ -126,10 +128,9 @@ fn check_keyword(keyword: &[u8], line: u64) -> Result<(), Kind> {
         ));
     };
     if prefix.contains(&b'4') || prefix.contains(&b'n') {
-        return Err(Kind::Unsupported(format!(
-            "{} (only 3D OFF is read)",
-            show(keyword)
-        )));
+        return Err(Kind::Unsupported {
+            feature: format!("{} (only 3D OFF is read)", show(keyword)),
+        });
     }
     let rest = prefix.strip_prefix(b"ST").unwrap_or(prefix);
     let rest = rest.strip_prefix(b"C").unwrap_or(rest);

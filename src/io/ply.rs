@@ -314,9 +314,9 @@ fn read_faces_as<R: BufRead>(
         ScalarType::UShort => read_faces::<_, u16>(src, encoding, def, line, sink),
         ScalarType::Int => read_faces::<_, i32>(src, encoding, def, line, sink),
         ScalarType::UInt => read_faces::<_, u32>(src, encoding, def, line, sink),
-        ScalarType::Float | ScalarType::Double => Err(Kind::Unsupported(
-            "face vertex indices stored as floating point".into(),
-        )),
+        ScalarType::Float | ScalarType::Double => Err(Kind::Unsupported {
+            feature: "face vertex indices stored as floating point".into(),
+        }),
     }
 }
 

@@ -307,7 +307,7 @@ pub fn write_atomic(
 ) -> Result<(), IoError> {
     let err = |e: io::Error| IoError {
         path: path.to_path_buf(),
-        kind: Kind::Write(e.kind()),
+        kind: Kind::Write { kind: e.kind() },
     };
     let name = path
         .file_name()

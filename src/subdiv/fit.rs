@@ -303,7 +303,7 @@ fn check_size(control: &ControlMesh, opts: &FitOptions) -> Result<(), SubdivErro
         .and_then(|f| f.checked_mul(2 * control.face_count()))
         .filter(|&f| f < u32::MAX as usize);
     if finest.is_none() {
-        return Err(SubdivError::TooLarge(usize::MAX));
+        return Err(SubdivError::TooLarge { count: usize::MAX });
     }
     Ok(())
 }
@@ -355,16 +355,24 @@ fn final_surface(
 
 fn check_options(o: &FitOptions) -> Result<(), SubdivError> {
     if o.sample_levels == 0 {
-        return Err(SubdivError::BadOption("sample_levels"));
+        return Err(SubdivError::BadOption {
+            option: "sample_levels",
+        });
     }
     if !(o.smoothness >= 0.0 && o.smoothness.is_finite()) {
-        return Err(SubdivError::BadOption("smoothness"));
+        return Err(SubdivError::BadOption {
+            option: "smoothness",
+        });
     }
     if !(o.tangential_weight > 0.0 && o.tangential_weight <= 1.0) {
-        return Err(SubdivError::BadOption("tangential_weight"));
+        return Err(SubdivError::BadOption {
+            option: "tangential_weight",
+        });
     }
     if !(o.tolerance >= 0.0 && o.tolerance.is_finite()) {
-        return Err(SubdivError::BadOption("tolerance"));
+        return Err(SubdivError::BadOption {
+            option: "tolerance",
+        });
     }
     Ok(())
 }
@@ -391,7 +399,7 @@ fn frame(mesh: &TriMesh) -> Result<(DVec3, f64), SubdivError> {
         .iter()
         .position(|p| p.iter().any(|c| !c.is_finite()))
     {
-        return Err(SubdivError::NonFiniteMesh(i));
+        return Err(SubdivError::NonFiniteMesh { vertex: i });
     }
     let side = (b.max - b.min).max_element();
     if !(side > 0.0 && side.is_finite()) {

@@ -49,8 +49,11 @@ pub enum SubdivError {
         count: usize,
     },
     /// A face repeats a vertex.
-    #[error("face {0} repeats a vertex")]
-    DegenerateFace(usize),
+    #[error("face {face} repeats a vertex")]
+    DegenerateFace {
+        /// Face index.
+        face: usize,
+    },
     /// An edge is shared by more than two faces.
     #[error("edge ({a}, {b}) is shared by more than two faces: the control mesh is not manifold")]
     NonManifoldEdge {
@@ -60,8 +63,13 @@ pub enum SubdivError {
         b: u32,
     },
     /// The faces around a vertex form several fans joined only at the vertex.
-    #[error("the faces around vertex {0} form several fans: the control mesh is not manifold")]
-    NonManifoldVertex(u32),
+    #[error(
+        "the faces around vertex {vertex} form several fans: the control mesh is not manifold"
+    )]
+    NonManifoldVertex {
+        /// The vertex.
+        vertex: u32,
+    },
     /// Two faces run along an edge in the same direction.
     #[error("edge ({a}, {b}) is used twice in the same direction: the faces are not consistently oriented")]
     InconsistentOrientation {
@@ -71,11 +79,17 @@ pub enum SubdivError {
         b: u32,
     },
     /// A control vertex belongs to no face.
-    #[error("control vertex {0} belongs to no face")]
-    UnreferencedVertex(u32),
+    #[error("control vertex {vertex} belongs to no face")]
+    UnreferencedVertex {
+        /// The vertex.
+        vertex: u32,
+    },
     /// A control point has a coordinate that is NaN or infinite.
-    #[error("control vertex {0} has a coordinate that is not finite")]
-    NonFiniteControl(usize),
+    #[error("control vertex {vertex} has a coordinate that is not finite")]
+    NonFiniteControl {
+        /// The vertex.
+        vertex: usize,
+    },
     /// The mesh to fit has no triangles.
     #[error("the mesh to fit has no triangles")]
     EmptyMesh,
@@ -90,19 +104,27 @@ pub enum SubdivError {
         count: usize,
     },
     /// A vertex of the mesh to fit has a coordinate that is NaN or infinite.
-    #[error("mesh vertex {0} has a coordinate that is not finite")]
-    NonFiniteMesh(usize),
+    #[error("mesh vertex {vertex} has a coordinate that is not finite")]
+    NonFiniteMesh {
+        /// The vertex.
+        vertex: usize,
+    },
     /// The mesh to fit has no extent (all its triangles' corners coincide).
     #[error("the mesh to fit has zero extent")]
     FlatMesh,
-    /// An option is out of its range; the payload names it.
-    #[error("option {0} is out of range")]
-    BadOption(&'static str),
-    /// Subdivision would make more vertices or faces than `u32` indices can address (the
-    /// payload is the count, or `usize::MAX` when it overflows or when a [`SparseMatrix`] would
-    /// need `2^31` rows or entries or more).
-    #[error("subdivision would make {0} vertices or faces, more than u32 indices can address")]
-    TooLarge(usize),
+    /// An option is out of its range.
+    #[error("option {option} is out of range")]
+    BadOption {
+        /// The option's name, as a field of [`FitOptions`] (`sample_levels`, `smoothness`, ...).
+        option: &'static str,
+    },
+    /// Subdivision would make more vertices or faces than `u32` indices can address.
+    #[error("subdivision would make {count} vertices or faces, more than u32 indices can address")]
+    TooLarge {
+        /// The count, or `usize::MAX` when it overflows or when a [`SparseMatrix`] would need
+        /// `2^31` rows or entries or more.
+        count: usize,
+    },
     /// The normal equations of a level are singular (possible only with `smoothness` 0).
     #[error("the normal equations of level {level} are singular; give the fit some smoothness")]
     Singular {
@@ -314,7 +336,7 @@ impl ControlMesh {
     pub fn validate(&self) -> Result<(), SubdivError> {
         let p = self.positions();
         if let Some(i) = p.iter().position(|q| q.iter().any(|c| !c.is_finite())) {
-            return Err(SubdivError::NonFiniteControl(i));
+            return Err(SubdivError::NonFiniteControl { vertex: i });
         }
         match self {
             Self::Triangles { triangles, .. } => Topology::new(triangles, p.len()).map(|_| ()),

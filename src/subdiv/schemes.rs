@@ -43,7 +43,7 @@ pub(crate) fn loop_beta(n: usize) -> f64 {
 fn check_count(parts: &[usize]) -> Result<(), SubdivError> {
     let total: usize = parts.iter().sum();
     if total > u32::MAX as usize - 1 {
-        return Err(SubdivError::TooLarge(total));
+        return Err(SubdivError::TooLarge { count: total });
     }
     Ok(())
 }

@@ -26,7 +26,7 @@ impl PartialEq for SparseMatrix {
 }
 
 /// The error of a matrix whose dimensions or entry count faer's `u32` indices cannot hold.
-const TOO_LARGE: SubdivError = SubdivError::TooLarge(usize::MAX);
+const TOO_LARGE: SubdivError = SubdivError::TooLarge { count: usize::MAX };
 
 impl SparseMatrix {
     /// The `n x n` identity. Panics when `n >= 2^31`.

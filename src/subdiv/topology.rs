@@ -50,7 +50,7 @@ impl Topology {
                 .flat_map(|(f, face)| face.iter().map(move |&v| (v, f as u32))),
         );
         if let Some(v) = (0..n).find(|&v| vface_ptr[v] == vface_ptr[v + 1]) {
-            return Err(SubdivError::UnreferencedVertex(v as u32));
+            return Err(SubdivError::UnreferencedVertex { vertex: v as u32 });
         }
         let mut boundary = vec![None; n];
         let mut ends: Vec<Vec<u32>> = vec![Vec::new(); n];
@@ -78,7 +78,7 @@ impl Topology {
                 2 => boundary[v] = Some([e[0], e[1]]),
                 // A single fan has zero or two boundary edges; more means several fans, which
                 // check_fans has refused already.
-                _ => return Err(SubdivError::NonManifoldVertex(v as u32)),
+                _ => return Err(SubdivError::NonManifoldVertex { vertex: v as u32 }),
             }
         }
         Ok(Topology { boundary, ..topo })
@@ -121,7 +121,7 @@ impl Topology {
             }
             let root = sets.find(0);
             if (1..around.len() as u32).any(|k| sets.find(k) != root) {
-                return Err(SubdivError::NonManifoldVertex(v as u32));
+                return Err(SubdivError::NonManifoldVertex { vertex: v as u32 });
             }
         }
         Ok(())
@@ -143,7 +143,7 @@ fn check_corners<const N: usize>(faces: &[[u32; N]], n: usize) -> Result<(), Sub
                 });
             }
             if face[..i].contains(&v) {
-                return Err(SubdivError::DegenerateFace(f));
+                return Err(SubdivError::DegenerateFace { face: f });
             }
         }
     }
