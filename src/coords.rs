@@ -34,8 +34,11 @@ const FOUR_PI: f64 = 4.0 * std::f64::consts::PI;
 /// contribution is then evaluated in the cancellation-free form.
 const THIN_FACE: f64 = 1e-4;
 
-/// Options for computing coordinates.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Options for computing coordinates. Build them from [`CoordsOptions::default`] with the
+/// `with_*` methods, or deserialize them (every field is optional there; unknown fields are
+/// refused).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 #[non_exhaustive]
 pub struct CoordsOptions {
     /// Distance, as a fraction of the cage's bounding-box diagonal, within which a point counts
@@ -1832,4 +1835,17 @@ fn check_rows_sum_to_one(path: &Path, a: &NpyArray, nv: usize) -> Result<(), Coo
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CoordsOptions;
+
+    #[test]
+    fn options_deserialize_over_the_defaults_and_refuse_unknown_fields() {
+        let o: CoordsOptions = serde_json::from_str(r#"{"allow_outside": true}"#).unwrap();
+        assert_eq!(o, CoordsOptions::default().with_allow_outside(true));
+        let e = serde_json::from_str::<CoordsOptions>(r#"{"outside": true}"#).unwrap_err();
+        assert!(e.to_string().contains("unknown field `outside`"), "{e}");
+    }
 }

@@ -39,6 +39,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
+use serde::Deserialize;
 
 use crate::mesh::TriMesh;
 
@@ -56,8 +57,10 @@ const CHUNK: usize = 1 << 15;
 /// Triangle id meaning "no triangle here".
 const NONE: u32 = u32::MAX;
 
-/// A viewing direction. See the module documentation for the exact camera frames.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// A viewing direction. See the module documentation for the exact camera frames. Deserialized
+/// from its name in snake case (`"front"`, `"iso"`, ...).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum View {
     /// Camera on +Z looking toward -Z; +X right, +Y up.
     Front,
@@ -89,8 +92,10 @@ impl View {
     }
 }
 
-/// How 3D points map to the image plane.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// How 3D points map to the image plane. Deserialized as `"orthographic"` or
+/// `{"perspective": {"fov_y_degrees": 40}}`.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Projection {
     /// Parallel projection: the projected bounding box of the scene is scaled uniformly to fill
     /// the panel less its margins.
@@ -103,8 +108,11 @@ pub enum Projection {
     },
 }
 
-/// Options of [`render`] and [`coverage_masks`].
-#[derive(Clone, Debug, PartialEq)]
+/// Options of [`render`] and [`coverage_masks`]. Build them from [`RenderOptions::default`] with
+/// the `with_*` methods, or deserialize them (every field is optional there; unknown fields are
+/// refused).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RenderOptions {
     /// Image width in pixels, `1..=MAX_SIZE` (at least 2 for the 2x2 layout). Default value: 1024.
     pub width: u32,
@@ -1366,6 +1374,21 @@ impl Wires<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn options_deserialize_over_the_defaults_and_refuse_unknown_fields() {
+        let all = r#"{"views": ["front", "side", "top", "iso"]}"#;
+        let o: RenderOptions = serde_json::from_str(all).unwrap();
+        assert_eq!(o, RenderOptions::default().with_all_views());
+        let perspective = r#"{"projection": {"perspective": {"fov_y_degrees": 40.0}}}"#;
+        let o: RenderOptions = serde_json::from_str(perspective).unwrap();
+        let fov_40 = Projection::Perspective {
+            fov_y_degrees: 40.0,
+        };
+        assert_eq!(o, RenderOptions::default().with_projection(fov_40));
+        let e = serde_json::from_str::<RenderOptions>(r#"{"view": "top"}"#).unwrap_err();
+        assert!(e.to_string().contains("unknown field `view`"), "{e}");
+    }
 
     fn sv(x: f64, y: f64) -> SVert {
         SVert {

@@ -44,11 +44,13 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Mat, Side};
 use glam::DVec3;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-/// Options of [`fit`].
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Options of [`fit`]. Build them from [`FitOptions::default`] with the `with_*` methods, or
+/// deserialize them (every field is optional there; unknown fields are refused).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 #[non_exhaustive]
 pub struct FitOptions {
     /// Subdivision steps of the control mesh whose points are fitted: the returned control mesh
@@ -1084,5 +1086,18 @@ impl Normal {
 
     fn matrix(&self) -> SparseColMatRef<'_, u32, f64> {
         SparseColMatRef::new(self.symbolic(), &self.values)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FitOptions;
+
+    #[test]
+    fn options_deserialize_over_the_defaults_and_refuse_unknown_fields() {
+        let o: FitOptions = serde_json::from_str(r#"{"smoothness": 0.5}"#).unwrap();
+        assert_eq!(o, FitOptions::default().with_smoothness(0.5));
+        let e = serde_json::from_str::<FitOptions>(r#"{"smoothnes": 0.5}"#).unwrap_err();
+        assert!(e.to_string().contains("unknown field `smoothnes`"), "{e}");
     }
 }
