@@ -932,7 +932,7 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
             SubdivError::Bug { .. } => (3, cage_path),
             SubdivError::EmptyMesh
             | SubdivError::MeshVertexOutOfRange { .. }
-            | SubdivError::NonFiniteMesh(_)
+            | SubdivError::NonFiniteMesh { .. }
             | SubdivError::FlatMesh => (2, &a.mesh),
             _ => (2, cage_path),
         };

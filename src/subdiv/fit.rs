@@ -44,11 +44,13 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Mat, Side};
 use glam::DVec3;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-/// Options of [`fit`].
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Options of [`fit`]. Build them from [`FitOptions::default`] with the `with_*` methods, or
+/// deserialize them (every field is optional there; unknown fields are refused).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 #[non_exhaustive]
 pub struct FitOptions {
     /// Subdivision steps of the control mesh whose points are fitted: the returned control mesh
@@ -303,7 +305,7 @@ fn check_size(control: &ControlMesh, opts: &FitOptions) -> Result<(), SubdivErro
         .and_then(|f| f.checked_mul(2 * control.face_count()))
         .filter(|&f| f < u32::MAX as usize);
     if finest.is_none() {
-        return Err(SubdivError::TooLarge(usize::MAX));
+        return Err(SubdivError::TooLarge { count: usize::MAX });
     }
     Ok(())
 }
@@ -355,16 +357,24 @@ fn final_surface(
 
 fn check_options(o: &FitOptions) -> Result<(), SubdivError> {
     if o.sample_levels == 0 {
-        return Err(SubdivError::BadOption("sample_levels"));
+        return Err(SubdivError::BadOption {
+            option: "sample_levels",
+        });
     }
     if !(o.smoothness >= 0.0 && o.smoothness.is_finite()) {
-        return Err(SubdivError::BadOption("smoothness"));
+        return Err(SubdivError::BadOption {
+            option: "smoothness",
+        });
     }
     if !(o.tangential_weight > 0.0 && o.tangential_weight <= 1.0) {
-        return Err(SubdivError::BadOption("tangential_weight"));
+        return Err(SubdivError::BadOption {
+            option: "tangential_weight",
+        });
     }
     if !(o.tolerance >= 0.0 && o.tolerance.is_finite()) {
-        return Err(SubdivError::BadOption("tolerance"));
+        return Err(SubdivError::BadOption {
+            option: "tolerance",
+        });
     }
     Ok(())
 }
@@ -391,7 +401,7 @@ fn frame(mesh: &TriMesh) -> Result<(DVec3, f64), SubdivError> {
         .iter()
         .position(|p| p.iter().any(|c| !c.is_finite()))
     {
-        return Err(SubdivError::NonFiniteMesh(i));
+        return Err(SubdivError::NonFiniteMesh { vertex: i });
     }
     let side = (b.max - b.min).max_element();
     if !(side > 0.0 && side.is_finite()) {
@@ -713,7 +723,7 @@ impl<'a> LevelSystem<'a> {
         row: &mut Vec<(u32, f64)>,
         v: Vec<DVec3>,
     ) -> Result<Vec<DVec3>, SubdivError> {
-        let (b, foot_normals) = self.pull_feet(index, on_surface, row);
+        let (b, foot_normals) = self.pull_feet(index, on_surface, row)?;
         let (a, targets, metric, wa, wb) = (
             &self.stencils.matrix,
             self.targets,
@@ -773,10 +783,10 @@ impl<'a> LevelSystem<'a> {
         index: &SurfaceIndex,
         on_surface: &[Hit],
         row: &mut Vec<(u32, f64)>,
-    ) -> (SparseMatrix, Vec<DVec3>) {
+    ) -> Result<(SparseMatrix, Vec<DVec3>), SubdivError> {
         let a = &self.stencils.matrix;
         let pulling = &self.targets.pulling;
-        let mut feet = RowBuilder::new(self.nc, pulling.len());
+        let mut feet = RowBuilder::new(self.nc);
         let mut foot_normals = Vec::with_capacity(pulling.len());
         self.system.reset_to_fixed();
         for &k in pulling {
@@ -792,7 +802,7 @@ impl<'a> LevelSystem<'a> {
             feet.push_row(row);
             foot_normals.push(hit.normal);
         }
-        (feet.finish(), foot_normals)
+        Ok((feet.finish()?, foot_normals))
     }
 }
 
@@ -958,7 +968,7 @@ fn uniform_laplacian(control: &ControlMesh) -> Result<SparseMatrix, SubdivError>
                 .collect()
         })
         .collect();
-    Ok(SparseMatrix::from_rows(n, rows))
+    SparseMatrix::from_rows(n, rows)
 }
 
 /// The lower triangle of the point-to-point normal matrix `P = wa A^T A + wb B^T B + wl L^T L`
@@ -1076,5 +1086,18 @@ impl Normal {
 
     fn matrix(&self) -> SparseColMatRef<'_, u32, f64> {
         SparseColMatRef::new(self.symbolic(), &self.values)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FitOptions;
+
+    #[test]
+    fn options_deserialize_over_the_defaults_and_refuse_unknown_fields() {
+        let o: FitOptions = serde_json::from_str(r#"{"smoothness": 0.5}"#).unwrap();
+        assert_eq!(o, FitOptions::default().with_smoothness(0.5));
+        let e = serde_json::from_str::<FitOptions>(r#"{"smoothnes": 0.5}"#).unwrap_err();
+        assert!(e.to_string().contains("unknown field `smoothnes`"), "{e}");
     }
 }
