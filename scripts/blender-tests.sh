@@ -16,6 +16,8 @@ fi
 "$venv/bin/python" -m pip install -q --upgrade pip
 "$venv/bin/python" -m pip install -q "bpy==5.2.3" "pytest>=8" "maturin>=1.16,<2"
 out=target/blender-extension
+# One target folder with the Rust and Python tests (see scripts/python-tests.sh).
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
 rm -f "$out"/cagegen-*.zip
 zip=$("$venv/bin/python" blender/build.py "$out" | tail -n 1)
 echo "extension: $zip"

@@ -21,6 +21,8 @@ if [ ! -x "$venv/bin/python" ]; then
     "$python" -m venv "$venv"
 fi
 py="$venv/bin/python"
+# One target folder with the Rust tests: the crates both build are compiled once.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
 "$py" -m pip install --quiet --upgrade pip
 # Binary wheels only for the dependencies (Ray and pyarrow have no quick source build); the
 # package itself is built from source by maturin (pip builds a local folder anew every time).

@@ -85,11 +85,28 @@ fn impossible_targets_are_clear_errors() {
 /// the slower reach and the finer start (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to
 /// 6%) none of these bounds held. The check that measures them is run independently of the
 /// pipeline's own.
+/// A shared mesh and its homeomorphic 250-vertex cage, made once for the tests of this file
+/// that share it.
+fn at_250(file: &str) -> Option<&'static (cagegen::TriMesh, cagegen::Cage)> {
+    static MADE: std::sync::Mutex<Vec<(String, &'static (cagegen::TriMesh, cagegen::Cage))>> =
+        std::sync::Mutex::new(Vec::new());
+    let dir = common::shared_meshes()?;
+    let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, c)) = made.iter().find(|(f, _)| f == file) {
+        return Some(*c);
+    }
+    let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
+    let opts = CageOptions::default()
+        .with_homeomorphic(true)
+        .with_target_vertices(250);
+    let c = cage(&mesh, &opts).unwrap();
+    let leaked: &'static (cagegen::TriMesh, cagegen::Cage) = Box::leak(Box::new((mesh, c)));
+    made.push((file.to_string(), leaked));
+    Some(leaked)
+}
+
 #[test]
 fn cages_of_500_faces_are_tight() {
-    let Some(dir) = common::shared_meshes() else {
-        return;
-    };
     for (file, volume_ratio, hausdorff) in [
         ("torus.STL", 1.042, 0.012),
         ("fandisk.obj", 1.045, 0.012),
@@ -97,13 +114,11 @@ fn cages_of_500_faces_are_tight() {
         ("elephant.obj", 1.106, 0.021),
         ("horse.ply", 1.123, 0.018),
     ] {
-        let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
-        let opts = CageOptions::default()
-            .with_homeomorphic(true)
-            .with_target_vertices(250);
-        let c = cage(&mesh, &opts).unwrap();
+        let Some((mesh, c)) = at_250(file) else {
+            return;
+        };
         let r = check(
-            &mesh,
+            mesh,
             &c.mesh,
             &CheckOptions::default()
                 .with_margin(c.report.margin)
@@ -126,14 +141,9 @@ fn cages_of_500_faces_are_tight() {
 /// close it down to a thin prism around the axis.
 #[test]
 fn the_torus_cage_keeps_its_tunnel_open() {
-    let Some(dir) = common::shared_meshes() else {
+    let Some((mesh, c)) = at_250("torus.STL") else {
         return;
     };
-    let mesh = cagegen::io::read_mesh(&dir.join("torus.STL")).unwrap();
-    let opts = CageOptions::default()
-        .with_homeomorphic(true)
-        .with_target_vertices(250);
-    let c = cage(&mesh, &opts).unwrap();
     assert!(c.report.check.valid);
     // The torus lies about the z axis; its hole's radius is the smallest distance from the
     // axis to a mesh vertex near the middle plane.
