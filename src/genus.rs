@@ -260,12 +260,15 @@ pub struct TunnelReport {
     /// At the resolution used, every tunnel at least this wide is open: two voxel edges plus
     /// the dilation on both walls.
     pub opened_width: f64,
-    /// The finest resolution the search could reach, and what set it.
+    /// The finest resolution the search could reach.
     pub ceiling: usize,
+    /// Every tunnel at least this wide is open at the ceiling: the tunnels the cage closes
+    /// are narrower (or shut by the mesh's own self-intersections).
+    pub ceiling_width: f64,
     /// What set the ceiling.
     pub limited_by: Limit,
     /// Cage components that close some of the mesh's tunnels: those tunnels are narrower than
-    /// `opened_width` at the ceiling (or shut by the mesh's own self-intersections).
+    /// `ceiling_width` (or shut by the mesh's own self-intersections).
     pub closed: Vec<ClosedTunnels>,
     /// Handles of the cage that the mesh does not have.
     pub extra_handles: i64,

@@ -1120,8 +1120,10 @@ impl<'a> Run<'a> {
     ) -> TunnelReport {
         let b = &self.index.bounds;
         let diagonal = (b.max - b.min).length();
+        let finest = Grid::new(&self.frame, self.ceiling.0, 2.0 * self.opts.margin);
         TunnelReport {
             diagonal,
+            ceiling_width: opening_width(finest.voxel, finest.dilation),
             required_width: self.opts.min_tunnel * diagonal,
             opened_width: opening_width(at.grid.voxel, at.grid.dilation),
             ceiling: self.ceiling.0,

@@ -64,9 +64,11 @@ fn tunnels_narrower_than_min_tunnel_are_left_closed_and_reported() {
     assert!((t.required_width - 0.1 * t.diagonal).abs() < 1e-12 * t.diagonal);
     let closed: i64 = t.closed.iter().map(|c| c.count).sum();
     assert_eq!(closed, 6 - g, "{t:?}");
-    // The holes (one unit wide) are narrower than what the cage is sure to open, and the
-    // report says where: the closed component's box holds the plate.
-    assert!(t.opened_width > 1.0, "{t:?}");
+    // The holes (one unit wide) are narrower than what the ceiling is sure to open, the ceiling
+    // opens every tunnel as wide as asked, and the report says where: the closed component's
+    // box holds the plate.
+    assert!(t.ceiling_width > 1.0 && t.ceiling_width <= t.required_width, "{t:?}");
+    assert!(t.opened_width >= t.ceiling_width, "{t:?}");
     let b = t.closed[0].bounds;
     assert!(
         b[0][0] <= 0.0 && b[1][0] >= 30.0 && b[0][1] <= 0.0 && b[1][1] >= 20.0,

@@ -460,6 +460,15 @@ fn summary_line(input: &Path, r: &cagegen::CageReport) -> String {
     )
 }
 
+/// `x` with four significant digits, in plain notation when that is short.
+fn four_digits(x: f64) -> String {
+    let magnitude = x.abs().log10().floor();
+    if x == 0.0 || !(-3.0..6.0).contains(&magnitude) {
+        return format!("{x:.3e}");
+    }
+    format!("{x:.*}", (3.0 - magnitude).max(0.0) as usize)
+}
+
 /// How the cage's genus stands against the mesh's: " (matches)", or which tunnels it closes
 /// and why.
 fn topology_note(r: &cagegen::CageReport) -> String {
@@ -482,13 +491,13 @@ fn topology_note(r: &cagegen::CageReport) -> String {
             _ => "the plain voxel cage (--plain)",
         };
         let mut s = format!(
-            "{closed} tunnel{} narrower than {:.3e}",
+            "{closed} tunnel{} narrower than {}",
             if closed == 1 { "" } else { "s" },
-            t.opened_width
+            four_digits(t.ceiling_width)
         );
         s += &format!(
             " ({:.2} % of the diagonal)",
-            100.0 * t.opened_width / t.diagonal
+            100.0 * t.ceiling_width / t.diagonal
         );
         s += &format!(" left closed: {why}");
         parts.push(s);
