@@ -213,7 +213,13 @@ fn check_only(mesh_path: &Path, resolution: usize, subdivide_levels: usize, runs
     for _ in 0..subdivide_levels {
         mesh = subdivide(&mesh);
     }
-    let c = cage(&mesh, &CageOptions::default().with_resolution(resolution).with_homeomorphic(false)).expect("cage");
+    let c = cage(
+        &mesh,
+        &CageOptions::default()
+            .with_resolution(resolution)
+            .with_homeomorphic(false),
+    )
+    .expect("cage");
     let opts = cagegen::CheckOptions::default().with_margin(c.report.margin);
     let (mut times, mut cpu) = (Vec::new(), Vec::new());
     for _ in 0..runs {

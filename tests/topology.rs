@@ -67,7 +67,10 @@ fn tunnels_narrower_than_min_tunnel_are_left_closed_and_reported() {
     // The holes (one unit wide) are narrower than what the ceiling is sure to open, the ceiling
     // opens every tunnel as wide as asked, and the report says where: the closed component's
     // box holds the plate.
-    assert!(t.ceiling_width > 1.0 && t.ceiling_width <= t.required_width, "{t:?}");
+    assert!(
+        t.ceiling_width > 1.0 && t.ceiling_width <= t.required_width,
+        "{t:?}"
+    );
     assert!(t.opened_width >= t.ceiling_width, "{t:?}");
     let b = t.closed[0].bounds;
     assert!(
