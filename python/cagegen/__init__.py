@@ -220,8 +220,9 @@ def cage(
     Args:
         vertices: (n, 3) float array-like.
         faces: (m, 3) integer array-like of indices into ``vertices``.
-        resolution: voxels across the mesh's longest extent (16 when neither this nor
-            ``sparse_factor`` is given).
+        resolution: voxels across the mesh's longest extent: where the genus search starts,
+            or the resolution itself with ``homeomorphic=False`` (16, or what a target needs,
+            when neither this nor ``sparse_factor`` is given).
         sparse_factor: the paper's cage/mesh vertex ratio; sets the resolution.
         homeomorphic: raise the resolution until the cage has the mesh's genus (for open and
             non-manifold parts, the genus of the coarse closed voxel solid). None takes the
