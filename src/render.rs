@@ -113,6 +113,7 @@ pub enum Projection {
 /// refused).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
+#[non_exhaustive]
 pub struct RenderOptions {
     /// Image width in pixels, `1..=MAX_SIZE` (at least 2 for the 2x2 layout). Default value: 1024.
     pub width: u32,
