@@ -95,7 +95,9 @@ pub fn decode(data: &[u8]) -> Option<(TriMesh, CageOptions)> {
     } else {
         cagegen::FrameKind::Axis
     };
+    // The plain cage, as when the corpus was found (the genus search became the default later).
     let opts = CageOptions::default()
+        .with_homeomorphic(false)
         .with_resolution(4 + r as usize % 5)
         .with_smooth_iterations(s as usize % 4)
         .with_frame(frame);
