@@ -79,16 +79,10 @@ impl Required {
         self.genus.iter().any(Option::is_none)
     }
 
-    /// Fills in the open and non-manifold parts from the coarse voxel cage `coarse`: in each of
-    /// its components, what its genus has beyond the closed parts' goes to the first open
+    /// Fills in the open and non-manifold parts from what the coarse voxel cage holds: in each
+    /// of its components, what its genus has beyond the closed parts' goes to the first open
     /// part (capped by that part's own genus, when defined), zero to the others.
-    pub(crate) fn fill_from_coarse_solid(
-        &mut self,
-        coarse: &TriMesh,
-        index: &MeshIndex,
-        input: &MeshFacts,
-    ) {
-        let holding = Holding::new(coarse, index);
+    pub(crate) fn fill_from_coarse_solid(&mut self, holding: &Holding, input: &MeshFacts) {
         for (c, parts) in holding.held.iter().enumerate() {
             let closed: i64 = parts.iter().filter_map(|&m| self.genus[m]).sum();
             let mut rest = (holding.genus[c].unwrap_or(0) - closed).max(0);
@@ -105,13 +99,13 @@ impl Required {
 }
 
 /// Which mesh parts each cage component holds, and the components' genus.
-struct Holding {
+pub(crate) struct Holding {
     genus: Vec<Option<i64>>,
     held: Vec<Vec<usize>>,
 }
 
 impl Holding {
-    fn new(cage: &TriMesh, index: &MeshIndex) -> Holding {
+    pub(crate) fn new(cage: &TriMesh, index: &MeshIndex) -> Holding {
         let cf = facts(cage);
         let winds: Vec<WindingIndex> = split_components(cage)
             .iter()
@@ -156,34 +150,39 @@ pub(crate) fn compare_topology(
     index: &MeshIndex,
     required: &Required,
 ) -> Vec<ComponentTopology> {
-    let holding = Holding::new(cage, index);
-    holding
-        .held
-        .iter()
-        .zip(&holding.genus)
-        .map(|(parts, &cage_genus)| {
-            let mesh_genus: Option<i64> = parts.iter().map(|&m| required.genus[m]).sum();
-            let coarse = parts
-                .iter()
-                .any(|&m| required.from[m] == GenusSource::CoarseSolid);
-            let matches = match (cage_genus, mesh_genus) {
-                (Some(a), Some(b)) => a == b,
-                (None, _) => false,
-                (_, None) => true,
-            };
-            ComponentTopology {
-                cage_genus,
-                mesh_genus,
-                genus_from: if coarse {
-                    GenusSource::CoarseSolid
-                } else {
-                    GenusSource::Mesh
-                },
-                mesh_parts: parts.len(),
-                matches,
-            }
-        })
-        .collect()
+    Holding::new(cage, index).compare(required)
+}
+
+impl Holding {
+    /// Per component: its genus against the summed genus `required` of the parts it holds.
+    pub(crate) fn compare(&self, required: &Required) -> Vec<ComponentTopology> {
+        self.held
+            .iter()
+            .zip(&self.genus)
+            .map(|(parts, &cage_genus)| {
+                let mesh_genus: Option<i64> = parts.iter().map(|&m| required.genus[m]).sum();
+                let coarse = parts
+                    .iter()
+                    .any(|&m| required.from[m] == GenusSource::CoarseSolid);
+                let matches = match (cage_genus, mesh_genus) {
+                    (Some(a), Some(b)) => a == b,
+                    (None, _) => false,
+                    (_, None) => true,
+                };
+                ComponentTopology {
+                    cage_genus,
+                    mesh_genus,
+                    genus_from: if coarse {
+                        GenusSource::CoarseSolid
+                    } else {
+                        GenusSource::Mesh
+                    },
+                    mesh_parts: parts.len(),
+                    matches,
+                }
+            })
+            .collect()
+    }
 }
 
 /// How far a cage's genus is from the required one, summed over its components.

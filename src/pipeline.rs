@@ -9,8 +9,8 @@ use crate::check::{check_prepared, CheckOptions, CheckReport};
 use crate::extract::{extract, QuadSurface};
 use crate::frame::{frame, Frame, FrameKind};
 use crate::genus::{
-    closed_tunnels, compare_topology, opening_width, ComponentTopology, Limit, Required, Shortfall,
-    TunnelReport,
+    closed_tunnels, compare_topology, opening_width, ComponentTopology, Holding, Limit, Required,
+    Shortfall, TunnelReport,
 };
 use crate::mesh::MeshIndex;
 use crate::mesh::{facts, MeshFacts, TriMesh};
@@ -792,10 +792,9 @@ impl<'a> Run<'a> {
         }
         let mut coarse = self.voxel_cage(DEFAULT_RESOLUTION)?;
         let clock = Instant::now();
-        let cage = attempt_mesh(&coarse);
-        self.required
-            .fill_from_coarse_solid(&cage, &self.index, &self.input);
-        coarse.topology = compare_topology(&cage, &self.index, &self.required);
+        let holding = Holding::new(&attempt_mesh(&coarse), &self.index);
+        self.required.fill_from_coarse_solid(&holding, &self.input);
+        coarse.topology = holding.compare(&self.required);
         coarse.matches = coarse.topology.iter().all(|c| c.matches);
         self.tm.topology += clock.elapsed().as_secs_f64();
         self.pending = Some(coarse);

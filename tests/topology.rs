@@ -182,3 +182,19 @@ fn a_part_with_two_dozen_small_holes_gets_all_of_them() {
     assert_eq!(t.mesh.positions.len(), 1000);
     assert_eq!(valid_genus(&plate, &t), 24);
 }
+
+#[test]
+fn max_resolution_caps_the_search_and_the_report_says_so() {
+    let plate = common::drilled_plate(30, 20, 2.0, &common::spread_holes(30, 20, 6));
+    let c = cage(&plate, &CageOptions::default().with_max_resolution(20)).unwrap();
+    let g = valid_genus(&plate, &c);
+    let t = &c.report.tunnels;
+    assert_eq!(
+        (t.limited_by, t.ceiling),
+        (Limit::MaxResolution, 20),
+        "{t:?}"
+    );
+    assert!(c.report.resolutions_tried.iter().all(|&n| n <= 20));
+    assert!(g < 6);
+    assert_eq!(t.closed.iter().map(|c| c.count).sum::<i64>(), 6 - g);
+}

@@ -226,11 +226,16 @@ fn without_a_cage_fit_builds_one_of_the_meshs_genus_and_warns_about_a_wrong_one(
         "cage",
         elk.to_str().unwrap(),
         "--plain",
-        "-q",
         "-o",
         plain.to_str().unwrap(),
     ]);
-    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{t}");
+    // The summary line says what is wrong with it, against the mesh's genus.
+    assert!(
+        t.contains("genus [3] of [1] (2 handle(s) the mesh does not have)"),
+        "{t}"
+    );
     let o = run(&[
         "fit",
         elk.to_str().unwrap(),
