@@ -103,6 +103,7 @@ mod extract;
 mod frame;
 mod genus;
 mod geom;
+mod guard;
 mod hull;
 mod mesh;
 mod pipeline;

@@ -30,9 +30,9 @@
 //! exact tests; single-vertex moves stop as soon as every face around a vertex touches, where a
 //! joint step still turns faces about their contacts.
 
-use crate::geom::bvh::{Aabb, Bvh};
-use crate::geom::predicates::faces_meet_with;
-use crate::geom::predicates::{closest_point_triangle, not_flipped_nor_sliver, tri_aabb, Tri};
+use crate::geom::bvh::Aabb;
+use crate::geom::predicates::{closest_point_triangle, tri_aabb, Tri};
+use crate::guard::{Collapse, GuardedCage, Tolerances};
 use crate::mesh::MeshIndex;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -73,9 +73,6 @@ pub enum SimplifyError {
 /// Candidate collapses, cheapest first: (cost bits, u, v, version of u, version of v); an entry
 /// is stale when either version has moved on.
 type EdgeHeap = BinaryHeap<Reverse<(u64, u32, u32, u32, u32, bool)>>;
-
-/// Largest valence a collapse may create.
-const MAX_VALENCE: usize = 10;
 
 /// Passes of the tightening over the vertices at each target.
 const TIGHTEN_PASSES: usize = 12;
@@ -119,6 +116,12 @@ const DESCENT_GAP: f64 = 1.5;
 
 /// Sweeps of Hildreth's method per descent step.
 const HILDRETH_SWEEPS: usize = 100;
+
+/// Rounds of [`Collapses::refine`]: one per this many target vertices.
+const REFINE_PER: usize = 4;
+
+/// Rounds of [`Collapses::refine`] without a new smallest farthest distance before it stops.
+const REFINE_PATIENCE: usize = 12;
 
 /// Weight of the squared edge length in the collapse cost.
 const EDGE_WEIGHT: f64 = 0.05;
@@ -164,21 +167,12 @@ impl Quadric {
     }
 }
 
-/// The cage being simplified.
+/// The cage being simplified: the guarded cage, and what the policies keep beside it.
 struct State<'a> {
-    pos: Vec<DVec3>,
-    tris: Vec<[u32; 3]>,
-    face_alive: Vec<bool>,
-    vertex_faces: Vec<Vec<u32>>,
-    vertex_alive: Vec<bool>,
+    cage: GuardedCage<'a>,
     version: Vec<u32>,
     quadric: Vec<Quadric>,
-    boxes: Vec<Aabb>,
-    bvh: Bvh,
-    slots: Vec<u32>,
     index: &'a MeshIndex,
-    need: f64,
-    alive: usize,
     /// Whether collapses may place the vertex off the surface, outward.
     allow_outward: bool,
     /// Farthest a changed face may come to stand from the mesh (absolute), raised by
@@ -216,14 +210,14 @@ pub fn simplify(
     targets.sort_unstable_by(|a, b| b.cmp(a));
     for &target in &targets {
         run.collapse_to(target, keep_going)?;
-        if !keep_going(run.st.alive) {
+        if !keep_going(run.st.alive()) {
             return Err(SimplifyError::Cancelled);
         }
         run.polish();
-        let (p, t) = run.st.compact();
+        let (p, t) = run.refine(target, keep_going)?;
         at_target(target, p, t);
     }
-    run.stats.vertices = run.st.alive;
+    run.stats.vertices = run.st.alive();
     Ok(run.stats)
 }
 
@@ -268,15 +262,15 @@ impl<'a> Collapses<'a> {
         target: usize,
         keep_going: &(dyn Fn(usize) -> bool + Sync),
     ) -> Result<(), SimplifyError> {
-        while self.st.alive > target {
+        while self.st.alive() > target {
             let Some(Reverse((key, u, v, vu, vv, exact))) = self.heap.pop() else {
                 self.widen(target)?;
                 continue;
             };
             let (u, v) = (u as usize, v as usize);
             let st = &self.st;
-            if !st.vertex_alive[u]
-                || !st.vertex_alive[v]
+            if !st.cage.vertex_alive(u)
+                || !st.cage.vertex_alive(v)
                 || st.version[u] != vu
                 || st.version[v] != vv
             {
@@ -297,7 +291,7 @@ impl<'a> Collapses<'a> {
                 Some(keep) => {
                     self.stats.collapses += 1;
                     self.progressed = true;
-                    if self.stats.collapses.is_multiple_of(64) && !keep_going(self.st.alive) {
+                    if self.stats.collapses.is_multiple_of(64) && !keep_going(self.st.alive()) {
                         return Err(SimplifyError::Cancelled);
                     }
                     self.requeue_around(keep);
@@ -327,7 +321,7 @@ impl<'a> Collapses<'a> {
                 return Ok(());
             }
             return Err(SimplifyError::Stuck {
-                reached: st.alive,
+                reached: st.alive(),
                 target,
             });
         }
@@ -345,16 +339,76 @@ impl<'a> Collapses<'a> {
         // Costs changed on the edges of the merged vertex, and the refusals of the
         // edges one ring out may no longer hold.
         let st = &mut self.st;
-        let ring = st.neighbours(keep);
+        let ring = st.cage.neighbours(keep);
         for &w in &ring {
             st.push_edge(&mut self.heap, keep as u32, w);
         }
         for &w in &ring {
             st.version[w as usize] += 1;
-            for x in st.neighbours(w as usize) {
+            for x in st.cage.neighbours(w as usize) {
                 st.push_edge(&mut self.heap, w, x);
             }
         }
+    }
+
+    /// Moves vertices to where the cage is farthest from the mesh, keeping `target` vertices:
+    /// up to `target / REFINE_PER` rounds, each splitting an edge of the face farthest from
+    /// the mesh, pulling the new vertex in, and collapsing the cheapest edge elsewhere. The
+    /// farthest distance is what the cage-to-mesh Hausdorff distance measures, and the
+    /// collapse order never looks at it. Returns the cage of the smallest farthest distance
+    /// seen (the one before the rounds included).
+    fn refine(
+        &mut self,
+        target: usize,
+        keep_going: &(dyn Fn(usize) -> bool + Sync),
+    ) -> Result<(Vec<DVec3>, Vec<[u32; 3]>), SimplifyError> {
+        let mut best = (f64::INFINITY, (Vec::new(), Vec::new()));
+        let mut since_best = 0;
+        let reach = self.st.reach;
+        for _ in 0..=target / REFINE_PER {
+            let (Some(far), (fv, dv)) = (self.st.farthest_face(), self.st.farthest_vertex()) else {
+                break;
+            };
+            let worst = far.1.max(dv);
+            if worst < best.0 {
+                best = (worst, self.st.compact());
+                since_best = 0;
+            } else {
+                since_best += 1;
+                if since_best > REFINE_PATIENCE {
+                    break;
+                }
+            }
+            // No collapse may leave a point farther than the best so far: at the reach, the
+            // collapses only trade where the farthest points are for nearer ones.
+            self.st.reach = best.0;
+            self.st.refused.clear();
+            if dv >= far.1 {
+                // The farthest point is a vertex: merge it into a neighbour, then split where
+                // the cage is farthest to keep the count.
+                if !self.st.drop_vertex(fv) {
+                    break;
+                }
+                let Some(far) = self.st.farthest_face() else {
+                    break;
+                };
+                if self.st.split_farthest(far).is_none() {
+                    break;
+                }
+            } else {
+                if self.st.split_farthest(far).is_none() {
+                    break;
+                }
+                self.heap.clear();
+                self.st.push_all(&mut self.heap);
+                self.collapse_to(target, keep_going)?;
+            }
+        }
+        self.st.reach = reach;
+        if best.0.is_infinite() {
+            best.1 = self.st.compact();
+        }
+        Ok(best.1)
     }
 
     /// Moves the vertices of the cage at a target to lower its volume.
@@ -380,41 +434,24 @@ impl<'a> Collapses<'a> {
 impl<'a> State<'a> {
     fn new(positions: &[DVec3], triangles: &[[u32; 3]], index: &'a MeshIndex, margin: f64) -> Self {
         let nv = positions.len();
-        let mut vertex_faces = vec![Vec::new(); nv];
         let mut quadric = vec![Quadric::default(); nv];
-        for (f, t) in triangles.iter().enumerate() {
+        for t in triangles {
             let [a, b, c] = t.map(|i| positions[i as usize]);
             let cr = (b - a).cross(c - a);
             let area = 0.5 * cr.length();
             let n = cr.normalize_or_zero();
             let q = Quadric::of_plane(n, -n.dot(a), area);
             for &i in t {
-                vertex_faces[i as usize].push(f as u32);
                 quadric[i as usize] = quadric[i as usize].add(&q);
             }
         }
-        let vertex_alive: Vec<bool> = vertex_faces.iter().map(|f| !f.is_empty()).collect();
-        let alive = vertex_alive.iter().filter(|&&a| a).count();
-        let boxes: Vec<Aabb> = triangles
-            .iter()
-            .map(|t| tri_aabb(&t.map(|i| positions[i as usize])))
-            .collect();
-        let bvh = Bvh::build(&boxes);
-        let slots = bvh.leaf_slots();
+        // Clearance queries look about a voxel beyond the margin, as the smoothing's do.
+        let tol = Tolerances::new(margin, FIRST_REACH * margin);
         State {
-            pos: positions.to_vec(),
-            tris: triangles.to_vec(),
-            face_alive: vec![true; triangles.len()],
-            vertex_faces,
-            vertex_alive,
+            cage: GuardedCage::new(positions, triangles, index, tol),
             version: vec![0; nv],
             quadric,
-            boxes,
-            bvh,
-            slots,
             index,
-            need: margin * (1.0 + 1e-9),
-            alive,
             allow_outward: false,
             reach: FIRST_REACH * margin,
             diagonal: (index.bounds.max - index.bounds.min).length(),
@@ -423,9 +460,17 @@ impl<'a> State<'a> {
         }
     }
 
+    fn alive(&self) -> usize {
+        self.cage.alive()
+    }
+
+    fn pos(&self, v: u32) -> DVec3 {
+        self.cage.positions()[v as usize]
+    }
+
     fn push_all(&self, heap: &mut EdgeHeap) {
-        for (f, t) in self.tris.iter().enumerate() {
-            if self.face_alive[f] {
+        for (f, t) in self.cage.triangles().iter().enumerate() {
+            if self.cage.face_alive(f) {
                 for k in 0..3 {
                     let (a, b) = (t[k], t[(k + 1) % 3]);
                     let blocked = self.refused.get(&(a, b)).is_some_and(|&(va, vb, r)| {
@@ -440,27 +485,20 @@ impl<'a> State<'a> {
         }
     }
 
-    /// Whether every changed face stays within the reach of the mesh after the collapse of
-    /// (`u`, `v`) to `p`, measured at the new vertex, the faces' centroids and the midpoints of
-    /// their new edges: `None` when it does, else the first of those points out of reach.
-    fn out_of_reach(
-        &self,
-        u: usize,
-        v: usize,
-        p: DVec3,
-        changed: &[u32],
-        on_edge: &[u32],
-    ) -> Option<DVec3> {
+    /// Whether every changed face stays within the reach of the mesh after collapse `col` to
+    /// `p`, measured at the new vertex, the faces' centroids and the midpoints of their new
+    /// edges: `None` when it does, else the first of those points out of reach.
+    fn out_of_reach(&self, col: &Collapse, p: DVec3) -> Option<DVec3> {
         let near = |x: DVec3| self.index.within(x, self.reach);
         if !near(p) {
             return Some(p);
         }
-        for &f in changed {
-            if on_edge.contains(&f) {
+        for &f in &col.changed {
+            if col.on_edge.contains(&f) {
                 continue;
             }
-            let (t, c) = self.new_face(f, u, v, p);
-            let k = t.iter().position(|&i| i as usize == u).unwrap_or(0);
+            let (t, c) = self.cage.collapsed_face(col, f, p);
+            let k = t.iter().position(|&i| i as usize == col.u).unwrap_or(0);
             let (a, b) = (c[(k + 1) % 3], c[(k + 2) % 3]);
             for x in [(p + a + b) / 3.0, (p + a) * 0.5, (p + b) * 0.5] {
                 if !near(x) {
@@ -471,29 +509,9 @@ impl<'a> State<'a> {
         None
     }
 
-    /// The faces at `u` or `v`, sorted.
-    fn faces_around(&self, u: usize, v: usize) -> Vec<u32> {
-        let mut faces: Vec<u32> = self.vertex_faces[u].clone();
-        faces.extend(self.vertex_faces[v].iter().copied());
-        faces.sort_unstable();
-        faces.dedup();
-        faces
-    }
-
-    fn neighbours(&self, v: usize) -> Vec<u32> {
-        let mut n: Vec<u32> = self.vertex_faces[v]
-            .iter()
-            .flat_map(|&f| self.tris[f as usize])
-            .filter(|&x| x as usize != v)
-            .collect();
-        n.sort_unstable();
-        n.dedup();
-        n
-    }
-
     fn candidates(&self, u: usize, v: usize) -> Vec<DVec3> {
         let q = self.quadric[u].add(&self.quadric[v]);
-        let (pu, pv) = (self.pos[u], self.pos[v]);
+        let (pu, pv) = (self.pos(u as u32), self.pos(v as u32));
         let mid = (pu + pv) * 0.5;
         let mut c = Vec::with_capacity(6);
         if let Some(p) = q.optimum() {
@@ -510,7 +528,7 @@ impl<'a> State<'a> {
             // Last resorts, outward of the faces around the edge: room away from the mesh at
             // the price of a looser cage, so only once nothing on the surface works.
             let n = self
-                .area_vector(self.vertex_faces[u].iter().chain(&self.vertex_faces[v]))
+                .area_vector(self.cage.faces_at(u).iter().chain(self.cage.faces_at(v)))
                 .normalize_or_zero();
             let l = pu.distance(pv);
             let base = c[0];
@@ -525,7 +543,7 @@ impl<'a> State<'a> {
         let q = self.quadric[u as usize].add(&self.quadric[v as usize]);
         // The quadric alone lets long edges collapse into fans of slivers on flat parts; a
         // term in the edge length (same units, length^4) keeps the triangles even.
-        let l2 = self.pos[u as usize].distance_squared(self.pos[v as usize]);
+        let l2 = self.pos(u).distance_squared(self.pos(v));
         let cost = self
             .candidates(u as usize, v as usize)
             .first()
@@ -545,12 +563,14 @@ impl<'a> State<'a> {
     /// The part of the collapse cost of edge (`u`, `v`) the quadric does not see: the squared
     /// distance from the merged vertex to the mesh, weighted by the area around it as the
     /// quadric's planes are. It keeps the cage from leaving the mesh where the fine cage's
-    /// planes say nothing, as across a hole.
+    /// planes say nothing, as across a hole. Infinite for an edge that cannot collapse.
     fn distance_cost(&mut self, u: usize, v: usize) -> f64 {
         let Some(&p) = self.candidates(u, v).first() else {
             return f64::INFINITY;
         };
-        let faces = self.faces_around(u, v);
+        let Ok(col) = self.cage.collapse(u, v) else {
+            return f64::INFINITY;
+        };
         // The centroids are close together: each query starts from the last one's face.
         let mut hint = None;
         let index = self.index;
@@ -563,70 +583,47 @@ impl<'a> State<'a> {
             longest * d * d
         };
         let (mut before, mut after) = (0.0, 0.0);
-        for &f in &faces {
-            let t = self.tris[f as usize];
+        for &f in &col.changed {
             let known = self.face_term[f as usize];
             before += if known.is_nan() {
-                let x = term(&t.map(|i| self.pos[i as usize]));
+                let x = term(&self.cage.corners(f));
                 self.face_term[f as usize] = x;
                 x
             } else {
                 known
             };
-            if t.contains(&(u as u32)) && t.contains(&(v as u32)) {
+            if col.on_edge.contains(&f) {
                 continue;
             }
-            after += term(&self.new_face(f, u, v, p).1);
+            after += term(&self.cage.collapsed_face(&col, f, p).1);
         }
         DIST_WEIGHT * (after - before).max(0.0)
     }
 
-    /// Collapses `v` into `u` (or the other way) at the first candidate position that keeps the
+    /// Collapses `v` into `u` at the first candidate position within reach that keeps the
     /// cage valid; returns the kept vertex.
     fn try_collapse(&mut self, u: usize, v: usize) -> Option<usize> {
-        // Faces on the edge, and the link condition.
-        let on_edge: Vec<u32> = self.vertex_faces[u]
-            .iter()
-            .copied()
-            .filter(|&f| self.tris[f as usize].contains(&(v as u32)))
-            .collect();
-        if on_edge.len() != 2 {
-            return None;
-        }
-        let (nu, nv) = (self.neighbours(u), self.neighbours(v));
-        let common = nu.iter().filter(|x| nv.binary_search(x).is_ok()).count();
-        if common != 2 {
-            return None;
-        }
-        // A tetrahedron is as far as a closed component can go.
-        if nu.len() < 3 || nv.len() < 3 || (nu.len() == 3 && nv.len() == 3) {
-            return None;
-        }
-        // No hubs: a vertex of very high valence is surrounded by slivers, which block every
-        // later collapse near it and make the cage loose.
-        if nu.len() + nv.len() - 4 > MAX_VALENCE {
-            return None;
-        }
-        let changed = self.faces_around(u, v);
-        // The first candidate within reach that passes the tests, as in a loop over them; the
-        // tests run on rayon's threads.
-        let cands = self.candidates(u, v);
-        let far: Vec<Option<DVec3>> = cands
-            .par_iter()
-            .map(|&p| self.out_of_reach(u, v, p, &changed, &on_edge))
-            .collect();
-        let first = cands.par_iter().zip(&far).position_first(|(&p, far)| {
-            far.is_none() && self.collapse_is_valid(u, v, p, &changed, &on_edge)
-        });
-        if let Some(k) = first {
-            self.apply(u, v, cands[k], &changed, &on_edge);
-            return Some(u);
+        let col = self.cage.collapse(u, v).ok()?;
+        let mut far = Vec::new();
+        for p in self.candidates(u, v) {
+            if let Some(x) = self.out_of_reach(&col, p) {
+                far.push(x);
+                continue;
+            }
+            if self.cage.try_collapse(&col, p).is_ok() {
+                self.quadric[u] = self.quadric[u].add(&self.quadric[v]);
+                self.version[u] += 1;
+                self.version[v] += 1;
+                for &f in &col.changed {
+                    self.face_term[f as usize] = f64::NAN;
+                }
+                return Some(u);
+            }
         }
         // Refused by the tests alone, a wider reach changes nothing until the neighbourhood
         // does; else not before it takes in the nearest of the points that were out of it.
         let needed = far
             .iter()
-            .flatten()
             .map(|&x| {
                 self.index
                     .closest_point(x)
@@ -640,139 +637,13 @@ impl<'a> State<'a> {
         None
     }
 
-    /// The corners of face `f` after moving `u` and `v` to `p` and renaming `v` to `u`.
-    fn new_face(&self, f: u32, u: usize, v: usize, p: DVec3) -> ([u32; 3], Tri) {
-        let t = self.tris[f as usize].map(|i| if i as usize == v { u as u32 } else { i });
-        let c = t.map(|i| {
-            if i as usize == u {
-                p
-            } else {
-                self.pos[i as usize]
-            }
-        });
-        (t, c)
-    }
-
-    fn collapse_is_valid(
-        &self,
-        u: usize,
-        v: usize,
-        p: DVec3,
-        changed: &[u32],
-        on_edge: &[u32],
-    ) -> bool {
-        let mut new_faces: Vec<([u32; 3], Tri)> = Vec::with_capacity(changed.len());
-        for &f in changed {
-            let old: Tri = self.tris[f as usize].map(|i| self.pos[i as usize]);
-            if on_edge.contains(&f) {
-                // It shrinks to a segment; what it sweeps must hold no part of the mesh.
-                let swept = tri_aabb(&old).grow(p);
-                if self.index.box_holds_representative(&swept) {
-                    return false;
-                }
-                continue;
-            }
-            let (t, c) = self.new_face(f, u, v, p);
-            let n0 = (old[1] - old[0]).cross(old[2] - old[0]);
-            if !not_flipped_nor_sliver(&c, n0, 1e-3) {
-                return false;
-            }
-            if self
-                .index
-                .box_holds_representative(&tri_aabb(&old).union(tri_aabb(&c)))
-            {
-                return false;
-            }
-            new_faces.push((t, c));
-        }
-        for (t, c) in &new_faces {
-            if !self.index.clear_of(c, self.need) {
-                return false;
-            }
-            let mut ok = true;
-            self.bvh.visit_overlapping(&tri_aabb(c), |g| {
-                if !self.face_alive[g as usize] || changed.binary_search(&g).is_ok() {
-                    return true;
-                }
-                let gt = self.tris[g as usize];
-                let gc: Tri = gt.map(|i| self.pos[i as usize]);
-                if faces_meet_with(*t, c, gt, &gc) {
-                    ok = false;
-                }
-                ok
-            });
-            if !ok {
-                return false;
-            }
-        }
-        for i in 0..new_faces.len() {
-            for j in i + 1..new_faces.len() {
-                let (ta, ca) = &new_faces[i];
-                let (tb, cb) = &new_faces[j];
-                if faces_meet_with(*ta, ca, *tb, cb) {
-                    return false;
-                }
-            }
-        }
-        true
-    }
-
-    fn apply(&mut self, u: usize, v: usize, p: DVec3, changed: &[u32], on_edge: &[u32]) {
-        for &f in on_edge {
-            self.face_alive[f as usize] = false;
-            for &x in &self.tris[f as usize] {
-                self.vertex_faces[x as usize].retain(|&g| g != f);
-            }
-        }
-        for f in std::mem::take(&mut self.vertex_faces[v]) {
-            for x in self.tris[f as usize].iter_mut() {
-                if *x as usize == v {
-                    *x = u as u32;
-                }
-            }
-            self.vertex_faces[u].push(f);
-        }
-        self.vertex_faces[u].sort_unstable();
-        self.vertex_faces[u].dedup();
-        self.pos[u] = p;
-        self.vertex_alive[v] = false;
-        self.alive -= 1;
-        self.quadric[u] = self.quadric[u].add(&self.quadric[v]);
-        self.version[u] += 1;
-        self.version[v] += 1;
-        for &f in changed {
-            self.refresh_face(f);
-        }
-    }
-
-    /// After face `f` changed (a corner moved, was renamed or the face died): its box in the
-    /// cage's hierarchy (empty once dead) and its cached distance term.
-    fn refresh_face(&mut self, f: u32) {
-        let f = f as usize;
-        self.boxes[f] = if self.face_alive[f] {
-            tri_aabb(&self.tris[f].map(|i| self.pos[i as usize]))
-        } else {
-            Aabb::EMPTY
-        };
-        self.face_term[f] = f64::NAN;
-        self.bvh.update_item(f as u32, &self.slots, &self.boxes);
-    }
-
-    /// Moves vertex `u` to the first of `ps` where every face around it passes the collapse
-    /// tests (the same exact tests, the vertex standing for both ends of the edge). The tests
-    /// of the candidates run on rayon's threads (most fail on a tight cage, so most are run
-    /// anyway); the first valid one in order wins, whatever the thread count.
+    /// Moves vertex `u` to the first of `ps` the guarded cage accepts.
     fn try_moves(&mut self, u: usize, ps: &[DVec3]) -> bool {
-        let changed = &self.vertex_faces[u];
-        let Some(k) = ps
-            .par_iter()
-            .position_first(|&p| self.collapse_is_valid(u, u, p, changed, &[]))
-        else {
+        if self.cage.try_move_first(u, ps).is_none() {
             return false;
-        };
-        self.pos[u] = ps[k];
-        for k in 0..self.vertex_faces[u].len() {
-            self.refresh_face(self.vertex_faces[u][k]);
+        }
+        for &f in self.cage.faces_at(u) {
+            self.face_term[f as usize] = f64::NAN;
         }
         true
     }
@@ -781,18 +652,19 @@ impl<'a> State<'a> {
     /// as the exact tests let it and then flipping every edge whose flip lowers the volume and
     /// keeps the cage valid; returns the moves and flips done.
     fn tighten(&mut self, passes: usize) -> usize {
+        let nv = self.cage.positions().len();
         let mut done = 0;
         // Only vertices whose neighbourhood changed in the last pass can move now, and only
         // edges at such vertices flip.
-        let mut active: Vec<bool> = self.vertex_alive.clone();
+        let mut active: Vec<bool> = (0..nv).map(|v| self.cage.vertex_alive(v)).collect();
         for _ in 0..passes {
-            let mut next = vec![false; self.pos.len()];
+            let mut next = vec![false; nv];
             let mut changed = 0;
-            for u in 0..self.pos.len() {
-                if active[u] && self.vertex_alive[u] && self.move_inward(u) {
+            for u in 0..nv {
+                if active[u] && self.cage.vertex_alive(u) && self.move_inward(u) {
                     changed += 1;
                     next[u] = true;
-                    for w in self.neighbours(u) {
+                    for w in self.cage.neighbours(u) {
                         next[w as usize] = true;
                     }
                 }
@@ -816,15 +688,15 @@ impl<'a> State<'a> {
     /// and around it in a cone, since a step straight in is blocked as soon as one incident
     /// face touches the margin while a slanted one may slide along it.
     fn move_inward(&mut self, u: usize) -> bool {
-        let gap = 2.0 * self.need;
-        let x = self.pos[u];
+        let gap = 2.0 * self.cage.tolerances().need;
+        let x = self.pos(u as u32);
         let Some((c, d)) = self.index.closest_point(x) else {
             return false;
         };
         if d <= 2.0 * gap {
             return false;
         }
-        let n = self.area_vector(&self.vertex_faces[u]).normalize_or_zero();
+        let n = self.area_vector(self.cage.faces_at(u)).normalize_or_zero();
         if n == DVec3::ZERO {
             return false;
         }
@@ -862,17 +734,17 @@ impl<'a> State<'a> {
     /// moves done.
     fn relax(&mut self) -> usize {
         let mut done = 0;
-        for u in 0..self.pos.len() {
-            if !self.vertex_alive[u] {
+        for u in 0..self.cage.positions().len() {
+            if !self.cage.vertex_alive(u) {
                 continue;
             }
-            let x = self.pos[u];
-            let n = self.area_vector(&self.vertex_faces[u]).normalize_or_zero();
-            let nb = self.neighbours(u);
+            let x = self.pos(u as u32);
+            let n = self.area_vector(self.cage.faces_at(u)).normalize_or_zero();
+            let nb = self.cage.neighbours(u);
             if n == DVec3::ZERO || nb.is_empty() {
                 continue;
             }
-            let c = nb.iter().map(|&w| self.pos[w as usize]).sum::<DVec3>() / nb.len() as f64;
+            let c = nb.iter().map(|&w| self.pos(w)).sum::<DVec3>() / nb.len() as f64;
             let d = (c - x) - n * n.dot(c - x);
             if self.try_moves(u, &[x + d, x + d * 0.5]) {
                 done += 1;
@@ -886,19 +758,19 @@ impl<'a> State<'a> {
     /// two opposite vertices are marked in `touched`.
     fn flip_pass(&mut self, active: &[bool], touched: &mut [bool]) -> usize {
         let mut flips = 0;
-        for f in 0..self.tris.len() {
-            if !self.face_alive[f] {
+        for f in 0..self.cage.triangles().len() {
+            if !self.cage.face_alive(f) {
                 continue;
             }
             for k in 0..3 {
-                let t = self.tris[f];
+                let t = self.cage.triangles()[f];
                 let (a, b) = (t[k], t[(k + 1) % 3]);
                 if a < b
                     && (active[a as usize] || active[b as usize])
                     && self.try_flip(f as u32, a, b)
                 {
                     flips += 1;
-                    for x in self.tris[f] {
+                    for x in self.cage.triangles()[f] {
                         touched[x as usize] = true;
                     }
                     touched[a as usize] = true;
@@ -910,71 +782,31 @@ impl<'a> State<'a> {
         flips
     }
 
-    /// Flips edge (`a`, `b`) of face `f` when that lowers the volume and the two new faces pass
-    /// the tests of a collapse.
+    /// Flips edge (`a`, `b`) of face `f` when that lowers the volume and the guarded cage
+    /// accepts the two new faces.
     fn try_flip(&mut self, f: u32, a: u32, b: u32) -> bool {
-        let Some((g, c, d)) = self.flip_partners(f, a, b) else {
+        let Ok(fl) = self.cage.flip(f, a, b) else {
             return false;
         };
-        // f is (a, b, c) up to rotation, g is (b, a, d); the flip gives (a, d, c) and (d, b, c).
-        let (nf, ng) = ([a, d, c], [d, b, c]);
-        if self.flip_gain_too_small(f, g, nf, ng, [a, b, c, d]) || !self.flip_is_safe(f, g, nf, ng)
+        if self.flip_gain_too_small(fl.f, fl.g, fl.new_faces(), fl.abcd)
+            || self.cage.try_flip(&fl).is_err()
         {
             return false;
         }
-        let mut changed = [f, g];
-        changed.sort_unstable();
-        self.tris[f as usize] = nf;
-        self.tris[g as usize] = ng;
-        self.vertex_faces[a as usize].retain(|&h| h != g);
-        self.vertex_faces[b as usize].retain(|&h| h != f);
-        for (v, h) in [(c, g), (d, f)] {
-            let vf = &mut self.vertex_faces[v as usize];
-            vf.push(h);
-            vf.sort_unstable();
-        }
-        for h in changed {
-            self.refresh_face(h);
+        for h in [fl.f, fl.g] {
+            self.face_term[h as usize] = f64::NAN;
         }
         true
     }
 
-    /// The face `g` across edge (`a`, `b`) of face `f`, and the corners `c` of `f` and `d` of
-    /// `g` off the edge, when the flip keeps the valences in bounds and makes no double edge.
-    fn flip_partners(&self, f: u32, a: u32, b: u32) -> Option<(u32, u32, u32)> {
-        let &g = self.vertex_faces[a as usize]
-            .iter()
-            .find(|&&g| g != f && self.tris[g as usize].contains(&b))?;
-        let third = |t: [u32; 3]| t.into_iter().find(|&x| x != a && x != b);
-        let (Some(c), Some(d)) = (third(self.tris[f as usize]), third(self.tris[g as usize]))
-        else {
-            return None;
-        };
-        if self.vertex_faces[a as usize].len() <= 3
-            || self.vertex_faces[b as usize].len() <= 3
-            || self.neighbours(c as usize).contains(&d)
-            || self.vertex_faces[c as usize].len() >= MAX_VALENCE
-            || self.vertex_faces[d as usize].len() >= MAX_VALENCE
-        {
-            return None;
-        }
-        Some((g, c, d))
-    }
-
-    /// Whether faces `nf` and `ng` in place of `f` and `g` (on the corners `abcd`) fail to
-    /// lower the volume by more than the rounding of the sums.
-    fn flip_gain_too_small(
-        &self,
-        f: u32,
-        g: u32,
-        nf: [u32; 3],
-        ng: [u32; 3],
-        abcd: [u32; 4],
-    ) -> bool {
-        let p = |i: u32| self.pos[i as usize];
+    /// Whether faces `news` in place of `f` and `g` (on the corners `abcd`) fail to lower the
+    /// volume by more than the rounding of the sums.
+    fn flip_gain_too_small(&self, f: u32, g: u32, news: [[u32; 3]; 2], abcd: [u32; 4]) -> bool {
+        let p = |i: u32| self.pos(i);
         let vol = |t: [u32; 3]| p(t[0]).dot(p(t[1]).cross(p(t[2])));
-        let before = vol(self.tris[f as usize]) + vol(self.tris[g as usize]);
-        let after = vol(nf) + vol(ng);
+        let tris = self.cage.triangles();
+        let before = vol(tris[f as usize]) + vol(tris[g as usize]);
+        let after = vol(news[0]) + vol(news[1]);
         let scale = abcd
             .map(|i| p(i).length())
             .iter()
@@ -983,57 +815,12 @@ impl<'a> State<'a> {
         before - after <= 1e-9 * scale * scale * scale
     }
 
-    /// Whether faces `nf` and `ng` may replace `f` and `g`: the swept box holds no
-    /// representative point, neither is flipped nor a sliver, both keep the margin, and they
-    /// meet no other live face nor each other.
-    fn flip_is_safe(&self, f: u32, g: u32, nf: [u32; 3], ng: [u32; 3]) -> bool {
-        let p = |i: u32| self.pos[i as usize];
-        let old_f: Tri = self.tris[f as usize].map(p);
-        let old_g: Tri = self.tris[g as usize].map(p);
-        let n0 = (old_f[1] - old_f[0]).cross(old_f[2] - old_f[0])
-            + (old_g[1] - old_g[0]).cross(old_g[2] - old_g[0]);
-        let swept = tri_aabb(&old_f).union(tri_aabb(&old_g));
-        if self.index.box_holds_representative(&swept) {
-            return false;
-        }
-        let news = [(nf, nf.map(p)), (ng, ng.map(p))];
-        if news
-            .iter()
-            .any(|(_, cr)| !not_flipped_nor_sliver(cr, n0, 1e-3))
-        {
-            return false;
-        }
-        let mut changed = [f, g];
-        changed.sort_unstable();
-        for (t, cr) in &news {
-            if !self.index.clear_of(cr, self.need) {
-                return false;
-            }
-            let mut ok = true;
-            self.bvh.visit_overlapping(&tri_aabb(cr), |h| {
-                if !self.face_alive[h as usize] || changed.contains(&h) {
-                    return true;
-                }
-                let ht = self.tris[h as usize];
-                let hc: Tri = ht.map(p);
-                if faces_meet_with(*t, cr, ht, &hc) {
-                    ok = false;
-                }
-                ok
-            });
-            if !ok {
-                return false;
-            }
-        }
-        !faces_meet_with(news[0].0, &news[0].1, news[1].0, &news[1].1)
-    }
-
     /// Twice the area vector of `faces` (the sum of their corners' cross products): the
     /// direction of a vertex's area-weighted normal, and, for its ring, the volume's gradient.
     fn area_vector<'f>(&self, faces: impl IntoIterator<Item = &'f u32>) -> DVec3 {
         let mut n = DVec3::ZERO;
         for &f in faces {
-            let [a, b, c] = self.tris[f as usize].map(|i| self.pos[i as usize]);
+            let [a, b, c] = self.cage.corners(f);
             n += (b - a).cross(c - a);
         }
         n
@@ -1041,9 +828,9 @@ impl<'a> State<'a> {
 
     fn volume(&self) -> f64 {
         let mut v = 0.0;
-        for (f, t) in self.tris.iter().enumerate() {
-            if self.face_alive[f] {
-                let [a, b, c] = t.map(|i| self.pos[i as usize]);
+        for (f, t) in self.cage.triangles().iter().enumerate() {
+            if self.cage.face_alive(f) {
+                let [a, b, c] = t.map(|i| self.pos(i));
                 v += a.dot(b.cross(c));
             }
         }
@@ -1060,17 +847,17 @@ impl<'a> State<'a> {
     /// take), each under the exact tests at full or half length. A step that does not lower
     /// the volume halves the trust radius.
     fn descend(&mut self, steps: usize) -> usize {
-        let n = self.pos.len();
+        let n = self.cage.positions().len();
         let mut done = 0;
         let mut trust = TRUST;
         for _ in 0..steps {
             let mut g = vec![DVec3::ZERO; n];
             let mut edges = vec![(0.0f64, 0usize); n];
-            for (f, t) in self.tris.iter().enumerate() {
-                if !self.face_alive[f] {
+            for (f, t) in self.cage.triangles().iter().enumerate() {
+                if !self.cage.face_alive(f) {
                     continue;
                 }
-                let c = t.map(|i| self.pos[i as usize]);
+                let c = t.map(|i| self.pos(i));
                 // d(volume)/d(corner) summed over the ring is a third of the area vector.
                 let cr = (c[1] - c[0]).cross(c[2] - c[0]) / 6.0;
                 for k in 0..3 {
@@ -1082,7 +869,7 @@ impl<'a> State<'a> {
             }
             let radius: Vec<f64> = (0..n)
                 .map(|i| {
-                    if self.vertex_alive[i] && edges[i].1 > 0 && g[i] != DVec3::ZERO {
+                    if self.cage.vertex_alive(i) && edges[i].1 > 0 && g[i] != DVec3::ZERO {
                         trust * edges[i].0 / edges[i].1 as f64
                     } else {
                         0.0
@@ -1100,16 +887,16 @@ impl<'a> State<'a> {
                 .collect();
             // Each face's contacts are independent of the others'; collected in face order, so
             // the result does not depend on the thread count.
-            let cons: Vec<Contact> = (0..self.tris.len())
+            let cons: Vec<Contact> = (0..self.cage.triangles().len())
                 .into_par_iter()
-                .filter(|&f| self.face_alive[f])
+                .filter(|&f| self.cage.face_alive(f))
                 .flat_map_iter(|f| {
-                    let t = self.tris[f];
+                    let t = self.cage.triangles()[f];
                     let band = t
                         .iter()
                         .map(|&i| 2.0 * radius[i as usize])
                         .fold(0.0, f64::max);
-                    self.contacts(t, band, DESCENT_GAP * self.need)
+                    self.contacts(t, band, DESCENT_GAP * self.cage.tolerances().need)
                 })
                 .collect();
             let dx = hildreth(&cons, &g, &tau);
@@ -1117,7 +904,7 @@ impl<'a> State<'a> {
             let mut order: Vec<usize> = (0..n).filter(|&i| tau[i] > 0.0).collect();
             order.sort_by(|&a, &b| g[b].dot(dx[b]).total_cmp(&g[a].dot(dx[a])));
             for &i in &order {
-                let x = self.pos[i];
+                let x = self.pos(i as u32);
                 if self.try_moves(i, &[x + dx[i], x + dx[i] * 0.5]) {
                     done += 1;
                 }
@@ -1141,7 +928,7 @@ impl<'a> State<'a> {
     /// between their vertices).
     fn contacts(&self, t: [u32; 3], band: f64, gap: f64) -> Vec<Contact> {
         const K: usize = 4;
-        let c: Tri = t.map(|i| self.pos[i as usize]);
+        let c: Tri = t.map(|i| self.pos(i));
         let cr = (c[1] - c[0]).cross(c[2] - c[0]);
         let a2 = cr.length_squared();
         if a2 == 0.0 {
@@ -1219,22 +1006,113 @@ impl<'a> State<'a> {
     }
 
     fn compact(&self) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-        let mut map = vec![u32::MAX; self.pos.len()];
-        let mut pos = Vec::with_capacity(self.alive);
-        for (i, p) in self.pos.iter().enumerate() {
-            if self.vertex_alive[i] {
-                map[i] = pos.len() as u32;
-                pos.push(*p);
+        self.cage.compact()
+    }
+
+    /// The live face with the point farthest from the mesh among the points of a barycentric
+    /// lattice on it (fourths, its corners left out), that distance, and the edge to split
+    /// there (as a corner and the next): the one nearest the farthest point.
+    fn farthest_face(&self) -> Option<(u32, f64, u32, u32)> {
+        const K: usize = 4;
+        let index = self.index;
+        let far = (0..self.cage.triangles().len())
+            .into_par_iter()
+            .filter(|&f| self.cage.face_alive(f))
+            .map(|f| {
+                let c = self.cage.corners(f as u32);
+                let mut hint = None;
+                let mut best = (f64::NEG_INFINITY, 0usize);
+                for i in 0..=K {
+                    for j in 0..=K - i {
+                        let w = [i, j, K - i - j];
+                        if w.contains(&K) {
+                            continue;
+                        }
+                        let x = (c[0] * w[0] as f64 + c[1] * w[1] as f64 + c[2] * w[2] as f64)
+                            / K as f64;
+                        let d = index.distance_with_hint(x, &mut hint);
+                        if d > best.0 {
+                            // The edge opposite the corner of least weight is nearest.
+                            let least = (0..3).min_by_key(|&k| w[k]).unwrap_or(0);
+                            best = (d, (least + 1) % 3);
+                        }
+                    }
+                }
+                (f as u32, best.0, best.1)
+            })
+            // The first of the farthest, whatever the thread count.
+            .reduce_with(|a, b| {
+                if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) {
+                    b
+                } else {
+                    a
+                }
+            })?;
+        let t = self.cage.triangles()[far.0 as usize];
+        Some((far.0, far.1, t[far.2], t[(far.2 + 1) % 3]))
+    }
+
+    /// The live vertex farthest from the mesh, and its distance.
+    fn farthest_vertex(&self) -> (u32, f64) {
+        (0..self.cage.positions().len())
+            .into_par_iter()
+            .filter(|&v| self.cage.vertex_alive(v))
+            .map(|v| {
+                let d = self.index.distance_with_hint(self.pos(v as u32), &mut None);
+                (v as u32, d)
+            })
+            .reduce_with(|a, b| {
+                if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) {
+                    b
+                } else {
+                    a
+                }
+            })
+            .unwrap_or((0, 0.0))
+    }
+
+    /// Merges vertex `v` into one of its neighbours (at the neighbour or at the edge's
+    /// midpoint), within the reach; whether one was found.
+    fn drop_vertex(&mut self, v: u32) -> bool {
+        let v = v as usize;
+        for u in self.cage.neighbours(v) {
+            let u = u as usize;
+            let Ok(col) = self.cage.collapse(u, v) else {
+                continue;
+            };
+            let (pu, pv) = (self.pos(u as u32), self.pos(v as u32));
+            for p in [pu, (pu + pv) * 0.5] {
+                if self.out_of_reach(&col, p).is_none() && self.cage.try_collapse(&col, p).is_ok() {
+                    self.quadric[u] = self.quadric[u].add(&self.quadric[v]);
+                    self.version[u] += 1;
+                    self.version[v] += 1;
+                    for &f in &col.changed {
+                        self.face_term[f as usize] = f64::NAN;
+                    }
+                    return true;
+                }
             }
         }
-        let tris = self
-            .tris
-            .iter()
-            .zip(&self.face_alive)
-            .filter(|(_, &a)| a)
-            .map(|(t, _)| t.map(|i| map[i as usize]))
-            .collect();
-        (pos, tris)
+        false
+    }
+
+    /// Splits the edge `farthest_face` names and moves the new vertex, then its neighbours,
+    /// toward the mesh; the new vertex, or `None` when the split is refused.
+    fn split_farthest(&mut self, (f, _, a, b): (u32, f64, u32, u32)) -> Option<u32> {
+        let m = self.cage.try_split(f, a, b).ok()?;
+        self.version.push(0);
+        let q = self.quadric[a as usize].add(&self.quadric[b as usize]);
+        self.quadric.push(q);
+        self.face_term.resize(self.cage.triangles().len(), f64::NAN);
+        for &h in self.cage.faces_at(m as usize) {
+            self.face_term[h as usize] = f64::NAN;
+        }
+        self.move_inward(m as usize);
+        for w in self.cage.neighbours(m as usize) {
+            self.version[w as usize] += 1;
+            self.move_inward(w as usize);
+        }
+        Some(m)
     }
 }
 

@@ -6,9 +6,7 @@ use super::{face_components, facts_and_components, MeshFacts, TriMesh};
 use crate::geom::bvh::{box_box_distance2, Aabb, Bvh};
 use crate::geom::plane::Plane;
 use crate::geom::predicates::{self, point_triangle_distance2};
-use crate::geom::predicates::{
-    tri_aabb, tri_box_overlap, tri_tri_distance, tri_tri_separated, Tri,
-};
+use crate::geom::predicates::{tri_aabb, tri_tri_distance, Tri};
 use glam::DVec3;
 use rayon::prelude::*;
 /// The dense mesh prepared for queries: its triangles, a hierarchy over them, and one point of
@@ -49,19 +47,6 @@ impl MeshIndex {
         (
             tree.with_parts(mesh, facts.components, face_component),
             facts,
-        )
-    }
-
-    /// Whether triangle `t` keeps at least `margin` from every mesh face (exactly disjoint when
-    /// `margin` is zero).
-    pub(crate) fn clear_of(&self, t: &Tri, margin: f64) -> bool {
-        let q = tri_aabb(t).dilate(margin);
-        // A node is entered only when the triangle itself, not just its box, comes within the
-        // margin of the node's box (max norm): tilted faces have large boxes.
-        let slack = DVec3::splat(margin * (1.0 + 1e-9));
-        self.bvh.visit(
-            |b| b.overlaps(&q) && tri_box_overlap(b.center(), (b.max - b.min) * 0.5 + slack, t),
-            |i| tri_tri_separated(t, &self.tris[i as usize], margin),
         )
     }
 
