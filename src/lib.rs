@@ -129,9 +129,9 @@ pub use frame::FrameKind;
 pub use genus::{ClosedTunnels, ComponentTopology, GenusSource, Limit, TunnelReport};
 pub use mesh::{facts, ComponentFacts, MeshFacts, MeshIndex, PolyMesh, TriMesh};
 pub use pipeline::{
-    cage, cages, validate_mesh, Cage, CageOptions, CageReport, Error, Progress, ProgressFn,
-    Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_MIN_TUNNEL, DEFAULT_RESOLUTION,
-    MAX_VOXELS,
+    cage, cages, validate_mesh, Cage, CageOptions, CageReport, Error, NestingReport, Progress,
+    ProgressFn, Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_MIN_TUNNEL,
+    DEFAULT_RESOLUTION, MAX_VOXELS,
 };
 
 /// The pipeline's stages, to be run one by one (the order [`cage`] runs them in), with their

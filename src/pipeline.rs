@@ -5,7 +5,7 @@
 //! [`Error`]. The cage has passed [`check`](crate::check) before it is returned; a cage that
 //! fails is never returned (that would be a bug, reported as [`Error::Bug`]).
 
-use crate::check::{check_prepared, CheckOptions, CheckReport};
+use crate::check::{check, check_prepared, CheckOptions, CheckReport};
 use crate::extract::{extract, QuadSurface};
 use crate::frame::{frame, Frame, FrameKind};
 use crate::genus::{
@@ -204,6 +204,12 @@ pub struct CageOptions {
     /// tightening toward the mesh). Several make one cage each, all from one fine cage, largest
     /// first. Default value: none (the smoothed voxel cage).
     pub targets: Vec<Target>,
+    /// With several targets, make each coarser cage strictly enclose the next finer one (and so
+    /// the mesh): the finest is made from the mesh, each coarser one is the cage of the one
+    /// before, and every one is checked against the mesh too. Multigrid simulation and
+    /// multi-resolution deformation need such a sequence. Default value: false (all from one
+    /// fine cage, each tight on the mesh but not nested).
+    pub nested: bool,
 }
 
 /// Resolution used when none is asked for: the paper's 16^3 grid.
@@ -228,11 +234,18 @@ impl Default for CageOptions {
             max_resolution: 512,
             quads: false,
             targets: Vec::new(),
+            nested: false,
         }
     }
 }
 
 impl CageOptions {
+    /// With each coarser cage enclosing the next finer one ([`CageOptions::nested`]).
+    pub fn with_nested(mut self, on: bool) -> Self {
+        self.nested = on;
+        self
+    }
+
     /// With `n` voxels across the longest extent.
     pub fn with_resolution(mut self, n: usize) -> Self {
         self.resolution = Resolution::Voxels(n);
@@ -516,6 +529,21 @@ pub struct CageReport {
     /// The simplification, when a target was given: its statistics and the vertex count of the
     /// fine cage it started from.
     pub simplification: Option<SimplifyReport>,
+    /// In a nested sequence, every cage but the finest: how it holds the next finer cage.
+    pub nesting: Option<NestingReport>,
+}
+
+/// How a cage of a nested sequence holds the next finer one ([`CageOptions::nested`]). Its
+/// [`CageReport::check`] is against the mesh, like the finest cage's.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[non_exhaustive]
+pub struct NestingReport {
+    /// Vertices of the next finer cage.
+    pub finer_vertices: usize,
+    /// The exact checker's verdict on this cage around the finer one, at this cage's margin.
+    pub valid: bool,
+    /// Smallest gap to the finer cage.
+    pub min_gap: f64,
 }
 
 /// What the simplification to a target did.
@@ -641,8 +669,78 @@ pub fn cages(
     let t_all = Instant::now();
     opts.validate()?;
     validate_mesh(mesh)?;
+    if opts.nested && opts.targets.len() > 1 {
+        return nested_cages(mesh, opts, progress);
+    }
     let mut run = Run::prepare(mesh, opts, progress, t_all)?;
     run.run()
+}
+
+/// The cages of [`CageOptions::nested`]: the finest target from the mesh, then each coarser
+/// target as the cage of the cage before. A cage that strictly encloses a cage that strictly
+/// encloses the mesh encloses the mesh, and no farther from it than from the finer cage, so the
+/// margin holds to the mesh too; the exact checker confirms both, and each report's tightness
+/// is against the mesh.
+fn nested_cages(
+    mesh: &TriMesh,
+    opts: &CageOptions,
+    progress: &ProgressFn,
+) -> Result<Vec<Cage>, Error> {
+    let mut targets = opts.targets.clone();
+    // Largest first, as the flat sequence is (a face target counted as vertices of a sphere).
+    targets.sort_by_key(|t| std::cmp::Reverse(vertices_of(*t)));
+    targets.dedup();
+    let mut out: Vec<Cage> = Vec::with_capacity(targets.len());
+    for t in targets {
+        let level = CageOptions {
+            targets: vec![t],
+            nested: false,
+            ..opts.clone()
+        };
+        let Some(finer) = out.last() else {
+            out.extend(cages(mesh, &level, progress)?);
+            continue;
+        };
+        let mut c = cages(&finer.mesh, &level, progress)?
+            .pop()
+            .ok_or_else(|| Error::Bug {
+                message: "the pipeline returned no cage".into(),
+            })?;
+        let margin = c.report.margin;
+        let around_mesh = check(
+            mesh,
+            &c.mesh,
+            &CheckOptions::default().with_margin(margin).with_hull(false),
+        );
+        if !around_mesh.valid {
+            let why: Vec<String> = around_mesh.failures.iter().map(|f| f.to_string()).collect();
+            return Err(Error::Bug {
+                message: format!(
+                    "the nested cage of {} vertices failed the check against the mesh: {}",
+                    c.mesh.positions.len(),
+                    why.join("; ")
+                ),
+            });
+        }
+        let around_finer = std::mem::replace(&mut c.report.check, around_mesh);
+        c.report.nesting = Some(NestingReport {
+            finer_vertices: finer.mesh.positions.len(),
+            valid: around_finer.valid,
+            min_gap: around_finer.enclosure.min_gap,
+        });
+        c.report.input = out[0].report.input.clone();
+        c.report.options = opts.clone();
+        out.push(c);
+    }
+    Ok(out)
+}
+
+/// A target as a vertex count, a face target counted as vertices of a sphere.
+fn vertices_of(t: Target) -> usize {
+    match t {
+        Target::Vertices(n) => n,
+        Target::Faces(f) => f / 2 + 2,
+    }
 }
 
 /// Voxel cages of the fine resolution needed for a simplification to `target` vertices have
@@ -710,10 +808,7 @@ struct Range {
 fn largest_target(opts: &CageOptions) -> usize {
     opts.targets
         .iter()
-        .map(|t| match *t {
-            Target::Vertices(n) => n,
-            Target::Faces(f) => f / 2 + 2,
-        })
+        .map(|&t| vertices_of(t))
         .max()
         .unwrap_or(0)
 }
@@ -1202,6 +1297,7 @@ impl<'a> Run<'a> {
             check: report,
             seconds: self.tm,
             simplification,
+            nesting: None,
         };
         Ok(Cage {
             report,

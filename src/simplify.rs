@@ -2,33 +2,38 @@
 //!
 //! In: a valid cage (closed, outward, embedded, the margin away from the mesh, holding every part
 //! of it), the mesh's [`MeshIndex`] and a list of target vertex counts. Out: the cage simplified by
-//! edge collapses to each target in turn and tightened there, every intermediate cage valid. Edges
-//! are taken in the order of the quadric error of Garland and Heckbert (SIGGRAPH 1997,
+//! edge collapses to each target in turn and tightened there, every intermediate cage valid.
+//! This module is policy only: which edit to try next. Whether an edit keeps the cage valid is
+//! decided by the guarded cage (`guard.rs`), which owns the connectivity, the cage hierarchy,
+//! the clearance bounds and the tolerances, and refuses an edit with its reason.
+//!
+//! Edges are taken in the order of the quadric error of Garland and Heckbert (SIGGRAPH 1997,
 //! doi:10.1145/258734.258849) at the best of a few candidate positions (the quadric optimum, the
 //! midpoint, either end, and the optimum pushed outward), plus a term for how much farther from the
 //! mesh the new faces' centroids stand (weighted by their longest edge squared), evaluated lazily
-//! when an edge comes first since the quadric key bounds the cost from below. A collapse is done
+//! when an edge comes first since the quadric key bounds the cost from below. A collapse is tried
 //! only when every changed face stays within a reach of the mesh (at its centroid, its new edges'
 //! midpoints and the new vertex; the reach starts at about a voxel and grows by 2% whenever
-//! nothing else collapses, so the cage does not web across holes and between limbs early) and when
-//! it keeps the cage valid, by the same tests the smoothing uses: every changed face is
-//! non-degenerate, not flipped, the margin away from the mesh and clear of every other face, and
-//! the boxes swept by the changed faces hold no representative point of the mesh (so no part of the
-//! mesh can end up outside). The link condition (the two ends share exactly the two neighbours
-//! opposite the edge) keeps the surface a 2-manifold of the same genus, as in progressive hulls
+//! nothing else collapses, so the cage does not web across holes and between limbs early). The
+//! link condition keeps the surface a 2-manifold of the same genus, as in progressive hulls
 //! (Sander et al. 2000) and Nested Cages (Sacht et al. 2015, doi:10.1145/2816795.2818093), which
-//! collapse under similar constraints. At each target the cage is tightened: every vertex moves by
-//! the longest valid step toward its closest point on the mesh, against its normal (the steepest
-//! descent of the volume) or slanted in a cone around it (which slides along a face already at the
-//! margin), and edges are flipped where that lowers the volume, each move and flip under the same
-//! exact tests, in passes until nothing changes; then a few rounds of tangential relaxation (each
-//! vertex toward its neighbours' centroid in its tangent plane, under the same tests) evening out
-//! the triangles, each followed by the tightening again. Last come rounds of joint descent: a
-//! quadratic program moves every vertex at once down the volume's gradient, within a trust
-//! radius, under linear constraints that keep each face off the mesh points nearest to it
-//! (solved by Hildreth's method), and the steps are applied one vertex at a time under the same
-//! exact tests; single-vertex moves stop as soon as every face around a vertex touches, where a
-//! joint step still turns faces about their contacts.
+//! collapse under similar constraints.
+//!
+//! At each target the cage is polished. Tightening: every vertex moves by the longest valid step
+//! toward its closest point on the mesh, against its normal (the steepest descent of the volume)
+//! or slanted in a cone around it (which slides along a face already at the margin), and edges are
+//! flipped where that lowers the volume, in passes until nothing changes. Relaxation: a few rounds
+//! of tangential smoothing (each vertex toward its neighbours' centroid in its tangent plane)
+//! evening out the triangles, each followed by the tightening again. Joint descent: a quadratic
+//! program moves every vertex at once down the volume's gradient, within a trust radius, under
+//! linear constraints that keep each face off the mesh points nearest to it (solved by
+//! Hildreth's method), and the steps are applied one vertex at a time; single-vertex moves stop
+//! as soon as every face around a vertex touches, where a joint step still turns faces about
+//! their contacts. Refinement: the collapse order never looks at the farthest distance from the
+//! mesh, which is what the Hausdorff distance measures, so last come rounds that split an edge
+//! of the face farthest from the mesh, pull the new vertex in, and collapse the cheapest edge
+//! elsewhere with the reach set to the farthest distance so far (so no collapse puts a point
+//! farther out); the cage of the smallest farthest distance is kept.
 
 use crate::geom::bvh::Aabb;
 use crate::geom::predicates::{closest_point_triangle, tri_aabb, Tri};

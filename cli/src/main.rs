@@ -182,6 +182,10 @@ struct CageArgs {
     /// one cage each, named OUTPUT with -N before the extension.
     #[arg(long, value_delimiter = ',', conflicts_with = "target_faces")]
     target_vertices: Vec<usize>,
+    /// With several --target-vertices: each coarser cage strictly encloses the next finer one
+    /// (and the mesh); each is made as the cage of the one before.
+    #[arg(long)]
+    nested: bool,
     /// Simplify to exactly this many triangles (an even number).
     #[arg(long)]
     target_faces: Option<usize>,
@@ -310,7 +314,8 @@ fn cage_options(a: &CageArgs) -> CageOptions {
         .with_homeomorphic(a.homeomorphic || !a.plain)
         .with_min_tunnel(a.min_tunnel)
         .with_max_resolution(a.max_resolution)
-        .with_quads(a.quads);
+        .with_quads(a.quads)
+        .with_nested(a.nested);
     if let Some(n) = a.resolution {
         o = o.with_resolution(n);
     }

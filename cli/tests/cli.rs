@@ -385,3 +385,34 @@ fn a_folder_gets_a_cage_and_a_report_per_mesh_and_a_summary_table() {
         assert_eq!(c.status.code(), Some(0), "{name}: {}", text(&c));
     }
 }
+
+/// `--nested` writes one cage per count, and `cagegen check` finds each coarser one valid around
+/// the finer one (exit 0), with the nesting in its report.
+#[test]
+fn nested_cages_hold_each_other() {
+    let d = scratch("nested");
+    let mesh = d.join("cube.obj");
+    std::fs::write(&mesh, cube_obj()).unwrap();
+    let out = d.join("cage.obj");
+    let report = d.join("r.json");
+    let o = run(&[
+        "cage",
+        mesh.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--target-vertices",
+        "60,20",
+        "--nested",
+        "--report",
+        report.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let (fine, coarse) = (d.join("cage-60.obj"), d.join("cage-20.obj"));
+    let o = run(&["check", fine.to_str().unwrap(), coarse.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("r-20.json")).unwrap()).unwrap();
+    assert_eq!(r["nesting"]["finer_vertices"], 60);
+    assert_eq!(r["nesting"]["valid"], true);
+}
