@@ -891,25 +891,9 @@ mod tests {
 
     /// The octahedron of radius `r` about the origin, outward.
     fn octahedron(r: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-        let p = vec![
-            DVec3::X * r,
-            -DVec3::X * r,
-            DVec3::Y * r,
-            -DVec3::Y * r,
-            DVec3::Z * r,
-            -DVec3::Z * r,
-        ];
-        let t = vec![
-            [0, 2, 4],
-            [2, 1, 4],
-            [1, 3, 4],
-            [3, 0, 4],
-            [2, 0, 5],
-            [1, 2, 5],
-            [3, 1, 5],
-            [0, 3, 5],
-        ];
-        (p, t)
+        let m = crate::mesh::tests::octahedron();
+        let p = m.positions.iter().map(|&q| DVec3::from(q) * r).collect();
+        (p, m.triangles)
     }
 
     impl GuardedCage<'_> {

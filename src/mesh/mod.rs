@@ -508,7 +508,7 @@ pub(crate) fn group_by_key(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A closed octahedron, outward.
