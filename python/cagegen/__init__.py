@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import math
 import numbers
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
 from typing import Any, NamedTuple
@@ -57,6 +57,7 @@ __all__ = [
     "fit",
     "green_coordinates",
     "mean_value_coordinates",
+    "nested_cages",
     "read_mesh",
     "render",
     "write_mesh",
@@ -254,18 +255,106 @@ def cage(
         InternalError: a bug.
         CancelledError: ``progress`` returned a false value.
     """
+    return _cages(
+        vertices,
+        faces,
+        resolution=resolution,
+        sparse_factor=sparse_factor,
+        homeomorphic=homeomorphic,
+        targets=[] if target_vertices is None else [target_vertices],
+        target_faces=target_faces,
+        margin=margin,
+        smooth_iterations=smooth_iterations,
+        frame=frame,
+        max_resolution=max_resolution,
+        min_tunnel=min_tunnel,
+        quads=quads,
+        progress=progress,
+        nested=None,
+    )[0]
+
+
+def nested_cages(
+    vertices: Any,
+    faces: Any,
+    target_vertices: Sequence[int],
+    *,
+    resolution: int | None = None,
+    margin: float = 0.05,
+    smooth_iterations: int = 20,
+    frame: str = "pca",
+    max_resolution: int | None = None,
+    min_tunnel: float | None = None,
+    progress: Callable[[str, float | None], object] | None = None,
+) -> list[Cage]:
+    """Cages of exactly each of ``target_vertices`` vertices, largest first, each strictly
+    enclosing the next finer one (and so the mesh), as ``cagegen cage --target-vertices
+    1000,250,100 --nested`` makes them: the finest from the mesh, each coarser one as the cage
+    of the one before. Every cage is checked against the mesh (``report["check"]``, whose
+    tightness is against the mesh) and against the finer cage (``report["nesting"]``). The
+    options are those of :func:`cage`.
+
+    Raises:
+        OptionError: ``target_vertices`` is not a sequence of integers of at least 4, or
+            another option is out of range.
+    """
+    if isinstance(target_vertices, (str, bytes)) or not isinstance(target_vertices, Sequence):
+        raise _option_error(
+            "target_vertices", f"expected a sequence of vertex counts, got {target_vertices!r}"
+        )
+    counts = [_int("target_vertices", n, 4) for n in target_vertices]
+    if not counts:
+        raise _option_error("target_vertices", "give at least one vertex count")
+    return _cages(
+        vertices,
+        faces,
+        resolution=resolution,
+        sparse_factor=None,
+        homeomorphic=None,
+        targets=counts,
+        target_faces=None,
+        margin=margin,
+        smooth_iterations=smooth_iterations,
+        frame=frame,
+        max_resolution=max_resolution,
+        min_tunnel=min_tunnel,
+        quads=False,
+        progress=progress,
+        nested=True,
+    )
+
+
+def _cages(
+    vertices: Any,
+    faces: Any,
+    *,
+    resolution: int | None,
+    sparse_factor: float | None,
+    homeomorphic: bool | None,
+    targets: list[Any],
+    target_faces: int | None,
+    margin: float,
+    smooth_iterations: int,
+    frame: str,
+    max_resolution: int | None,
+    min_tunnel: float | None,
+    quads: bool,
+    progress: Callable[[str, float | None], object] | None,
+    nested: bool | None,
+) -> list[Cage]:
     v, f = _mesh(vertices, faces)
     if progress is not None and not callable(progress):
         raise _option_error("progress", "must be callable or None")
     if frame not in ("pca", "axis"):
         raise _option_error("frame", f'must be "pca" or "axis", got {frame!r}')
-    out_v, out_f, out_q, report = _core.cage(
+    counts = [_int("target_vertices", n, 4) for n in targets]
+    out = _core.cage(
         v,
         f,
         _int("resolution", resolution, 1),
         _float("sparse_factor", sparse_factor),
         _bool("homeomorphic", homeomorphic),
-        _int("target_vertices", target_vertices, 4),
+        counts[0] if counts else None,
         _int("target_faces", target_faces, 4),
         _float("margin", margin),
         _int("smooth_iterations", smooth_iterations, 0),
@@ -274,9 +363,16 @@ def cage(
         _bool("quads", quads),
         progress,
         min_tunnel=_float("min_tunnel", min_tunnel),
+        more_targets=counts[1:],
+        nested=nested,
     )
-    rep = json.loads(report)
-    return Cage(vertices=out_v, faces=out_f, valid=bool(rep["valid"]), report=rep, quads=out_q)
+    cages = []
+    for out_v, out_f, out_q, report in out:
+        rep = json.loads(report)
+        cages.append(
+            Cage(vertices=out_v, faces=out_f, valid=bool(rep["valid"]), report=rep, quads=out_q)
+        )
+    return cages
 
 
 def check(

@@ -47,7 +47,9 @@ def cage(
     quads: bool | None,
     progress: Callable[[str, float | None], object] | None = None,
     min_tunnel: float | None = None,
-) -> tuple[F64, I64, I64 | None, str]: ...
+    more_targets: list[int] = ...,
+    nested: bool | None = None,
+) -> list[tuple[F64, I64, I64 | None, str]]: ...
 def check(
     vertices: F64, faces: U32, cage_vertices: F64, cage_faces: U32, margin: float
 ) -> str: ...

@@ -152,6 +152,9 @@ pub struct CageArgs {
     pub max_resolution: Option<usize>,
     pub min_tunnel: Option<f64>,
     pub quads: Option<bool>,
+    /// More targets after `target_vertices` (a sequence), and whether they nest.
+    pub more_targets: Vec<usize>,
+    pub nested: Option<bool>,
 }
 
 fn cage_options(a: &CageArgs) -> Result<CageOptions> {
@@ -173,6 +176,12 @@ fn cage_options(a: &CageArgs) -> Result<CageOptions> {
     }
     if let Some(n) = a.target_vertices {
         o = o.with_target_vertices(n);
+    }
+    for &n in &a.more_targets {
+        o = o.with_target_vertices(n);
+    }
+    if let Some(on) = a.nested {
+        o = o.with_nested(on);
     }
     if let Some(n) = a.target_faces {
         o = o.with_target_faces(n);
@@ -220,7 +229,7 @@ pub struct CageOut {
 pub type ProgressFn<'a> = dyn Fn(&str, Option<f64>) -> bool + Sync + 'a;
 
 /// `cagegen::cages` with at most one target: the cage, `progress` told along the way.
-pub fn cage(mesh: Mesh, args: &CageArgs, progress: &ProgressFn) -> Result<CageOut> {
+pub fn cage(mesh: Mesh, args: &CageArgs, progress: &ProgressFn) -> Result<Vec<CageOut>> {
     let opts = cage_options(args)?;
     let tell = |p: &Progress| {
         if progress(p.stage.name(), p.fraction) {
@@ -229,13 +238,7 @@ pub fn cage(mesh: Mesh, args: &CageArgs, progress: &ProgressFn) -> Result<CageOu
             ControlFlow::Break(())
         }
     };
-    // At most one target (cage_options), so the run makes exactly one cage.
-    let last = cagegen::cages(&tri(mesh), &opts, &tell).and_then(|mut all| {
-        all.pop().ok_or_else(|| cagegen::Error::Bug {
-            message: "the pipeline returned no cage".into(),
-        })
-    });
-    let c = last.map_err(|e| {
+    let all = cagegen::cages(&tri(mesh), &opts, &tell).map_err(|e| {
         // A target that cannot be reached is the target the caller gave.
         let stuck = matches!(e, cagegen::Error::Simplify { .. });
         let mut f = pipeline_failure(e);
@@ -244,6 +247,11 @@ pub fn cage(mesh: Mesh, args: &CageArgs, progress: &ProgressFn) -> Result<CageOu
         }
         f
     })?;
+    all.into_iter().map(cage_out).collect()
+}
+
+/// A cage of the pipeline as the Python side takes it: the report with `valid` on top.
+fn cage_out(c: cagegen::Cage) -> Result<CageOut> {
     let mut report =
         serde_json::to_value(&c.report).map_err(|e| Failure::new(Kind::Internal, e.to_string()))?;
     let valid = report

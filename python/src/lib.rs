@@ -160,11 +160,12 @@ type CageResult<'py> = (
     String,
 );
 
-/// A cage: (vertices, faces, quads or None, report JSON). `None` options keep the defaults.
+/// The cages asked for, largest first, each (vertices, faces, quads or None, report JSON).
+/// `None` options keep the defaults; `more_targets` are vertex counts after `target_vertices`.
 #[pyfunction]
 #[pyo3(signature = (vertices, faces, resolution, sparse_factor, homeomorphic, target_vertices,
     target_faces, margin, smooth_iterations, frame, max_resolution, quads, progress=None,
-    min_tunnel=None))]
+    min_tunnel=None, more_targets=Vec::new(), nested=None))]
 #[allow(clippy::too_many_arguments)]
 fn cage<'py>(
     py: Python<'py>,
@@ -182,7 +183,9 @@ fn cage<'py>(
     quads: Option<bool>,
     progress: Option<Py<PyAny>>,
     min_tunnel: Option<f64>,
-) -> PyResult<CageResult<'py>> {
+    more_targets: Vec<usize>,
+    nested: Option<bool>,
+) -> PyResult<Vec<CageResult<'py>>> {
     let m = mesh(&vertices, &faces)?;
     let args = core::CageArgs {
         resolution,
@@ -196,6 +199,8 @@ fn cage<'py>(
         max_resolution,
         min_tunnel,
         quads,
+        more_targets,
+        nested,
     };
     // Called without the GIL: it takes the GIL back to look for a pending signal (Ctrl-C) and
     // to ask the Python callback, whose false answer (or exception) cancels the run.
@@ -216,13 +221,17 @@ fn cage<'py>(
     if let Some(e) = raised.into_inner().unwrap_or_else(|p| p.into_inner()) {
         return Err(e);
     }
-    let c = c?;
-    Ok((
-        f64_array(py, c.positions),
-        index_array(py, &c.triangles),
-        c.quads.as_deref().map(|q| index_array(py, q)),
-        c.report_json,
-    ))
+    Ok(c?
+        .into_iter()
+        .map(|c| {
+            (
+                f64_array(py, c.positions),
+                index_array(py, &c.triangles),
+                c.quads.as_deref().map(|q| index_array(py, q)),
+                c.report_json,
+            )
+        })
+        .collect())
 }
 
 /// The checker's report (JSON) for a cage around a mesh.

@@ -54,6 +54,25 @@ def test_target_vertices_exact(target):
     assert len(c.vertices) - len(c.faces) // 2 == 0
 
 
+def test_nested_cages_hold_each_other():
+    v, f = torus(n=48, m=16)
+    out = cagegen.nested_cages(v, f, [120, 50])
+    assert [len(c.vertices) for c in out] == [120, 50]
+    for c in out:
+        assert_valid(v, f, c)
+        assert c.report["topology_matches"]
+    fine, coarse = out
+    assert fine.report["nesting"] is None
+    assert coarse.report["nesting"]["finer_vertices"] == 120
+    rep = cagegen.check(fine.vertices, fine.faces, coarse.vertices, coarse.faces)
+    assert rep["valid"], rep["failures"]
+    with pytest.raises(cagegen.OptionError) as e:
+        cagegen.nested_cages(v, f, 120)
+    assert e.value.option == "target_vertices"
+    with pytest.raises(cagegen.OptionError):
+        cagegen.nested_cages(v, f, [120, 2])
+
+
 def test_target_faces_exact(sphere):
     v, f = sphere
     c = cagegen.cage(v, f, target_faces=80)
