@@ -406,7 +406,11 @@ impl<'a> Collapses<'a> {
                 }
                 self.heap.clear();
                 self.st.push_all(&mut self.heap);
-                self.collapse_to(target, keep_going)?;
+                match self.collapse_to(target, keep_going) {
+                    // The best cage so far has the count; a later target collapses on from here.
+                    Err(SimplifyError::Stuck { .. }) => break,
+                    done => done?,
+                }
             }
         }
         self.st.reach = reach;
