@@ -241,6 +241,25 @@ impl Default for CageOptions {
 
 impl CageOptions {
     /// With each coarser cage enclosing the next finer one ([`CageOptions::nested`]).
+    ///
+    /// ```
+    /// use cagegen::{cages, check, CageOptions, CheckOptions, TriMesh};
+    /// let mesh = TriMesh::new(
+    ///     vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+    ///     vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+    /// );
+    /// let opts = CageOptions::default()
+    ///     .with_target_vertices(40)
+    ///     .with_target_vertices(12)
+    ///     .with_nested(true);
+    /// let out = cages(&mesh, &opts, &|_| std::ops::ControlFlow::Continue(()))?;
+    /// let (fine, coarse) = (&out[0].mesh, &out[1].mesh);
+    /// assert_eq!((fine.positions.len(), coarse.positions.len()), (40, 12));
+    /// // The coarse cage holds the fine one, and so the mesh.
+    /// assert!(check(fine, coarse, &CheckOptions::default()).valid);
+    /// assert!(out[1].report.nesting.as_ref().is_some_and(|n| n.valid));
+    /// # Ok::<(), cagegen::Error>(())
+    /// ```
     pub fn with_nested(mut self, on: bool) -> Self {
         self.nested = on;
         self
