@@ -194,6 +194,9 @@ struct State<'a> {
     /// for and again whenever the face changes: most faces around a popped edge were around
     /// an edge popped before.
     face_term: Vec<f64>,
+    /// Each face's farthest lattice point from the mesh and the corner starting the edge
+    /// nearest it ([`State::farthest_face`]), NaN until asked for and whenever the face changes.
+    face_far: Vec<(f64, usize)>,
 }
 
 /// Simplifies the cage (`positions`, `triangles`) to each of `targets` (vertex counts, in
@@ -466,6 +469,7 @@ impl<'a> State<'a> {
             diagonal: (index.bounds.max - index.bounds.min).length(),
             refused: std::collections::HashMap::new(),
             face_term: vec![f64::NAN; triangles.len()],
+            face_far: vec![(f64::NAN, 0); triangles.len()],
         }
     }
 
@@ -624,7 +628,7 @@ impl<'a> State<'a> {
                 self.version[u] += 1;
                 self.version[v] += 1;
                 for &f in &col.changed {
-                    self.face_term[f as usize] = f64::NAN;
+                    self.forget_face(f);
                 }
                 return Some(u);
             }
@@ -651,8 +655,8 @@ impl<'a> State<'a> {
         if self.cage.try_move_first(u, ps).is_none() {
             return false;
         }
-        for &f in self.cage.faces_at(u) {
-            self.face_term[f as usize] = f64::NAN;
+        for f in self.cage.faces_at(u).to_vec() {
+            self.forget_face(f);
         }
         true
     }
@@ -803,7 +807,7 @@ impl<'a> State<'a> {
             return false;
         }
         for h in [fl.f, fl.g] {
-            self.face_term[h as usize] = f64::NAN;
+            self.forget_face(h);
         }
         true
     }
@@ -1018,47 +1022,60 @@ impl<'a> State<'a> {
         self.cage.compact()
     }
 
+    /// After face `f` changed: its cached distance term and farthest point are unknown.
+    fn forget_face(&mut self, f: u32) {
+        self.face_term[f as usize] = f64::NAN;
+        self.face_far[f as usize].0 = f64::NAN;
+    }
+
     /// The live face with the point farthest from the mesh among the points of a barycentric
     /// lattice on it (fourths, its corners left out), that distance, and the edge to split
-    /// there (as a corner and the next): the one nearest the farthest point.
-    fn farthest_face(&self) -> Option<(u32, f64, u32, u32)> {
+    /// there (as a corner and the next): the one nearest the farthest point. Only the faces
+    /// changed since the last call are measured.
+    fn farthest_face(&mut self) -> Option<(u32, f64, u32, u32)> {
+        let stale: Vec<usize> = (0..self.cage.triangles().len())
+            .filter(|&f| self.cage.face_alive(f) && self.face_far[f].0.is_nan())
+            .collect();
+        let fresh: Vec<(f64, usize)> = stale.par_iter().map(|&f| self.face_far_of(f)).collect();
+        for (f, far) in stale.into_iter().zip(fresh) {
+            self.face_far[f] = far;
+        }
+        // The first of the farthest.
+        let mut best: Option<(usize, f64, usize)> = None;
+        for f in 0..self.cage.triangles().len() {
+            let (d, k) = self.face_far[f];
+            if self.cage.face_alive(f) && best.is_none_or(|b| d > b.1) {
+                best = Some((f, d, k));
+            }
+        }
+        let (f, d, k) = best?;
+        let t = self.cage.triangles()[f];
+        Some((f as u32, d, t[k], t[(k + 1) % 3]))
+    }
+
+    /// Face `f`'s farthest lattice point from the mesh (see [`State::farthest_face`]): its
+    /// distance and the corner starting the edge nearest it.
+    fn face_far_of(&self, f: usize) -> (f64, usize) {
         const K: usize = 4;
-        let index = self.index;
-        let far = (0..self.cage.triangles().len())
-            .into_par_iter()
-            .filter(|&f| self.cage.face_alive(f))
-            .map(|f| {
-                let c = self.cage.corners(f as u32);
-                let mut hint = None;
-                let mut best = (f64::NEG_INFINITY, 0usize);
-                for i in 0..=K {
-                    for j in 0..=K - i {
-                        let w = [i, j, K - i - j];
-                        if w.contains(&K) {
-                            continue;
-                        }
-                        let x = (c[0] * w[0] as f64 + c[1] * w[1] as f64 + c[2] * w[2] as f64)
-                            / K as f64;
-                        let d = index.distance_with_hint(x, &mut hint);
-                        if d > best.0 {
-                            // The edge opposite the corner of least weight is nearest.
-                            let least = (0..3).min_by_key(|&k| w[k]).unwrap_or(0);
-                            best = (d, (least + 1) % 3);
-                        }
-                    }
+        let c = self.cage.corners(f as u32);
+        let mut hint = None;
+        let mut best = (f64::NEG_INFINITY, 0usize);
+        for i in 0..=K {
+            for j in 0..=K - i {
+                let w = [i, j, K - i - j];
+                if w.contains(&K) {
+                    continue;
                 }
-                (f as u32, best.0, best.1)
-            })
-            // The first of the farthest, whatever the thread count.
-            .reduce_with(|a, b| {
-                if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) {
-                    b
-                } else {
-                    a
+                let x = (c[0] * w[0] as f64 + c[1] * w[1] as f64 + c[2] * w[2] as f64) / K as f64;
+                let d = self.index.distance_with_hint(x, &mut hint);
+                if d > best.0 {
+                    // The edge opposite the corner of least weight is nearest.
+                    let least = (0..3).min_by_key(|&k| w[k]).unwrap_or(0);
+                    best = (d, (least + 1) % 3);
                 }
-            })?;
-        let t = self.cage.triangles()[far.0 as usize];
-        Some((far.0, far.1, t[far.2], t[(far.2 + 1) % 3]))
+            }
+        }
+        best
     }
 
     /// The live vertex farthest from the mesh, and its distance.
@@ -1096,7 +1113,7 @@ impl<'a> State<'a> {
                     self.version[u] += 1;
                     self.version[v] += 1;
                     for &f in &col.changed {
-                        self.face_term[f as usize] = f64::NAN;
+                        self.forget_face(f);
                     }
                     return true;
                 }
@@ -1113,8 +1130,10 @@ impl<'a> State<'a> {
         let q = self.quadric[a as usize].add(&self.quadric[b as usize]);
         self.quadric.push(q);
         self.face_term.resize(self.cage.triangles().len(), f64::NAN);
-        for &h in self.cage.faces_at(m as usize) {
-            self.face_term[h as usize] = f64::NAN;
+        self.face_far
+            .resize(self.cage.triangles().len(), (f64::NAN, 0));
+        for h in self.cage.faces_at(m as usize).to_vec() {
+            self.forget_face(h);
         }
         self.move_inward(m as usize);
         for w in self.cage.neighbours(m as usize) {
