@@ -975,14 +975,7 @@ impl<'a> Run<'a> {
                 0 => DEFAULT_RESOLUTION,
                 t => {
                     // A voxel cage has about 3 n^2 vertices; start well above the target.
-                    let n = (std::env::var("CG_FF")
-                        .ok()
-                        .and_then(|s| s.parse::<f64>().ok())
-                        .unwrap_or(FINE_FACTOR)
-                        * t as f64
-                        / 3.0)
-                        .sqrt()
-                        .ceil() as usize;
+                    let n = (FINE_FACTOR * t as f64 / 3.0).sqrt().ceil() as usize;
                     n.clamp(DEFAULT_RESOLUTION, FINE_MAX_RESOLUTION)
                 }
             },
