@@ -553,7 +553,9 @@ pub struct CageReport {
 }
 
 /// How a cage of a nested sequence holds the next finer one ([`CageOptions::nested`]). Its
-/// [`CageReport::check`] is against the mesh, like the finest cage's.
+/// [`CageReport::check`] and [`CageReport::input`] are the mesh's, like the finest cage's; its
+/// topology, tunnels, sparse factor and simplification are those of its own run, whose input
+/// was the finer cage (of the mesh's genus when that one's topology matched).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[non_exhaustive]
 pub struct NestingReport {

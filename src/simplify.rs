@@ -236,6 +236,9 @@ struct Collapses<'a> {
     stats: SimplifyStats,
     /// Whether a collapse was done since every edge was last pushed.
     progressed: bool,
+    /// Whether an empty queue widens the reach (or allows outward positions) and goes on;
+    /// off in the refinement, whose reach is a bound it must keep.
+    may_widen: bool,
 }
 
 impl<'a> Collapses<'a> {
@@ -261,6 +264,7 @@ impl<'a> Collapses<'a> {
             heap,
             stats: SimplifyStats::default(),
             progressed: true,
+            may_widen: true,
         }
     }
 
@@ -272,6 +276,12 @@ impl<'a> Collapses<'a> {
     ) -> Result<(), SimplifyError> {
         while self.st.alive() > target {
             let Some(Reverse((key, u, v, vu, vv, exact))) = self.heap.pop() else {
+                if !self.may_widen {
+                    return Err(SimplifyError::Stuck {
+                        reached: self.st.alive(),
+                        target,
+                    });
+                }
                 self.widen(target)?;
                 continue;
             };
@@ -409,7 +419,10 @@ impl<'a> Collapses<'a> {
                 }
                 self.heap.clear();
                 self.st.push_all(&mut self.heap);
-                match self.collapse_to(target, keep_going) {
+                self.may_widen = false;
+                let collapsed = self.collapse_to(target, keep_going);
+                self.may_widen = true;
+                match collapsed {
                     // The best cage so far has the count; a later target collapses on from here.
                     Err(SimplifyError::Stuck { .. }) => break,
                     done => done?,
