@@ -636,13 +636,7 @@ impl<'a> State<'a> {
                 far.push(x);
                 continue;
             }
-            if self.cage.try_collapse(&col, p).is_ok() {
-                self.quadric[u] = self.quadric[u].add(&self.quadric[v]);
-                self.version[u] += 1;
-                self.version[v] += 1;
-                for &f in &col.changed {
-                    self.forget_face(f);
-                }
+            if self.collapse_at(&col, p) {
                 return Some(u);
             }
         }
@@ -661,6 +655,22 @@ impl<'a> State<'a> {
             (self.version[u], self.version[v], needed),
         );
         None
+    }
+
+    /// Collapses `col` to `p` when the guarded cage accepts it, and brings the policy's state
+    /// along: the merged quadric, the ends' versions, the changed faces' caches.
+    fn collapse_at(&mut self, col: &Collapse, p: DVec3) -> bool {
+        if self.cage.try_collapse(col, p).is_err() {
+            return false;
+        }
+        let (u, v) = (col.u, col.v);
+        self.quadric[u] = self.quadric[u].add(&self.quadric[v]);
+        self.version[u] += 1;
+        self.version[v] += 1;
+        for &f in &col.changed {
+            self.forget_face(f);
+        }
+        true
     }
 
     /// Moves vertex `u` to the first of `ps` the guarded cage accepts.
@@ -1121,13 +1131,7 @@ impl<'a> State<'a> {
             };
             let (pu, pv) = (self.pos(u as u32), self.pos(v as u32));
             for p in [pu, (pu + pv) * 0.5] {
-                if self.out_of_reach(&col, p).is_none() && self.cage.try_collapse(&col, p).is_ok() {
-                    self.quadric[u] = self.quadric[u].add(&self.quadric[v]);
-                    self.version[u] += 1;
-                    self.version[v] += 1;
-                    for &f in &col.changed {
-                        self.forget_face(f);
-                    }
+                if self.out_of_reach(&col, p).is_none() && self.collapse_at(&col, p) {
                     return true;
                 }
             }
