@@ -1293,4 +1293,44 @@ mod tests {
         assert!(r.valid, "{:?}", r.failures);
         assert!(r.enclosure.min_gap >= margin);
     }
+
+    /// The farthest distance from the mesh of a cage's vertices and face lattice points.
+    fn farthest(st: &mut State) -> f64 {
+        let face = st.farthest_face().map_or(0.0, |f| f.1);
+        face.max(st.farthest_vertex().1)
+    }
+
+    /// The refinement keeps the count exact and never ends farther from the mesh than it
+    /// started; the independent check, at the same margin, finds its cage valid.
+    #[test]
+    fn the_refinement_keeps_the_count_and_never_loses_ground() {
+        let mesh = torus(64, 24);
+        let c = crate::cage(&mesh, &crate::CageOptions::default().with_resolution(14)).unwrap();
+        let margin = c.report.margin;
+        let index = MeshIndex::new(&mesh);
+        let pos: Vec<DVec3> = c.mesh.positions.iter().map(|&p| DVec3::from(p)).collect();
+        let mut run = Collapses::new(&pos, &c.mesh.triangles, &index, margin);
+        let go = |_: usize| true;
+        run.collapse_to(60, &go).unwrap();
+        run.polish();
+        let before = farthest(&mut run.st);
+        let (p, t) = run.refine(60, &go).unwrap();
+        assert_eq!(p.len(), 60);
+        let mut after = State::new(&p, &t, &index, margin);
+        assert!(
+            farthest(&mut after) <= before,
+            "{} > {before}",
+            farthest(&mut after)
+        );
+        let cage = crate::TriMesh {
+            positions: p.iter().map(|p| p.to_array()).collect(),
+            triangles: t,
+        };
+        let r = crate::check(
+            &mesh,
+            &cage,
+            &crate::CheckOptions::default().with_margin(margin),
+        );
+        assert!(r.valid, "{:?}", r.failures);
+    }
 }
