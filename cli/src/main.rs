@@ -117,6 +117,11 @@ struct FitArgs {
     /// Weight of the smoothness term (a pure number; 0 turns it off).
     #[arg(long, default_value_t = 1e-3)]
     smoothness: f64,
+    /// Share of the mesh's and the samples' weight that moves, iteration by iteration, to where
+    /// they are farthest apart (Lawson's reweighting, for a lower max-norm error); 0 fits the
+    /// mean squared distances alone. In [0, 1).
+    #[arg(long, default_value_t = 0.3)]
+    minimax: f64,
     /// No summary line.
     #[arg(short, long)]
     quiet: bool,
@@ -930,6 +935,12 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
             a.smoothness
         )));
     }
+    if !(0.0..1.0).contains(&a.minimax) {
+        return Err(bad_input(anyhow!(
+            "--minimax {} must be at least 0 and below 1",
+            a.minimax
+        )));
+    }
     let mesh = read(&a.mesh)?;
     let control = fit_start(a, &mesh)?;
     let cage_path = a.cage.as_ref().unwrap_or(&a.mesh);
@@ -940,7 +951,8 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
     let opts = FitOptions::default()
         .with_levels(a.levels)
         .with_iterations(a.iterations)
-        .with_smoothness(a.smoothness);
+        .with_smoothness(a.smoothness)
+        .with_minimax(a.minimax);
     let r = subdiv::fit(&mesh, &control, &opts).map_err(|e| {
         let (code, path) = match e {
             SubdivError::Bug { .. } => (3, cage_path),
@@ -1001,6 +1013,7 @@ fn write_fit(
             "levels": a.levels,
             "iterations_per_level": a.iterations,
             "smoothness": a.smoothness,
+            "minimax": a.minimax,
             "cage_vertices": cage_vertices,
             "control_vertices": r.control.positions().len(),
             "surface_vertices": r.surface.positions.len(),

@@ -26,6 +26,11 @@
 //! control points that can share a surface triangle), so its symbolic factorization is done once
 //! per level and only the numeric one each iteration.
 //!
+//! The error that matters for a fit is usually the max-norm one, which least squares do not
+//! minimise: once they stop improving, each correspondence's weight is multiplied by its
+//! distance over the weighted mean (Lawson's algorithm for minimax approximation, mixed with
+//! uniform weights by `minimax`), so the fit moves toward the points left farthest.
+//!
 //! Each iteration logs the two-sided max-norm (Hausdorff) and RMS distances between the sampled
 //! surface and the mesh: samples to the mesh, and mesh vertices and face centroids to the
 //! samples' triangulation. The final figures are measured the same way on a triangulation
@@ -88,6 +93,13 @@ pub struct FitOptions {
     /// when false, the input is refined `levels` times and only the finest level is fitted.
     /// Default value: true.
     pub coarse_first: bool,
+    /// Share of the correspondences' weight that follows Lawson's update toward the smallest
+    /// maximum distance, in `[0, 1)`; the rest stays uniform, for the RMS error. Each level
+    /// starts with least squares (uniform weights) and turns the update on when they stop
+    /// improving or at half the iterations; 0 keeps least squares throughout. Default value:
+    /// 0.3 (one level from a 700-vertex cage, max-norm error: horse 1.02e-2 -> 6.3e-3,
+    /// armadillo 1.91e-2 -> 1.52e-2, rocker arm 5.5e-3 -> 6.6e-3).
+    pub minimax: f64,
 }
 
 impl FitOptions {
@@ -102,6 +114,7 @@ impl FitOptions {
         mesh_samples: 100_000,
         tangential_weight: 0.02,
         coarse_first: true,
+        minimax: 0.3,
     };
 
     /// With `levels` fitted subdivision steps.
@@ -155,6 +168,12 @@ impl FitOptions {
     /// Progressive (true) or finest-level-only (false) fitting.
     pub const fn with_coarse_first(mut self, coarse_first: bool) -> Self {
         self.coarse_first = coarse_first;
+        self
+    }
+
+    /// With this share of Lawson weights ([`FitOptions::minimax`]).
+    pub const fn with_minimax(mut self, minimax: f64) -> Self {
+        self.minimax = minimax;
         self
     }
 }
@@ -370,6 +389,9 @@ fn check_options(o: &FitOptions) -> Result<(), SubdivError> {
         return Err(SubdivError::BadOption {
             option: "tangential_weight",
         });
+    }
+    if !(o.minimax >= 0.0 && o.minimax < 1.0) {
+        return Err(SubdivError::BadOption { option: "minimax" });
     }
     if !(o.tolerance >= 0.0 && o.tolerance.is_finite()) {
         return Err(SubdivError::BadOption {
@@ -604,6 +626,9 @@ fn fit_level(
     let (mut on_mesh, mut on_surface) = (Vec::new(), Vec::new());
     let mut row: Vec<(u32, f64)> = Vec::new();
     let mut surface: Option<SurfaceIndex> = None;
+    let mut samples = Lawson::new(ls.stencils.matrix.rows());
+    let mut pulling = Lawson::new(targets.pulling.len());
+    let mut reweighing = false;
     for iteration in 0..=opts.iterations {
         let t1 = Instant::now();
         let points = ls.stencils.matrix.apply_vec(&v);
@@ -637,17 +662,68 @@ fn fit_level(
         }
         best_max = best_max.min(errors.max);
         best_rms = best_rms.min(errors.rms);
-        if iteration == opts.iterations || !improved {
+        if iteration == opts.iterations {
+            break;
+        }
+        // Least squares first, while they make progress and for at most half the iterations
+        // (the RMS error falls); then Lawson's weights, while either error falls.
+        let halfway = iteration >= opts.iterations / 2;
+        if !reweighing && opts.minimax > 0.0 && (!improved || halfway) {
+            reweighing = true;
+        } else if !improved {
             break;
         }
 
         let t2 = Instant::now();
-        v = ls.solve(index, &on_mesh, &on_surface, &mut row, v)?;
+        if reweighing {
+            samples.update(|i| on_mesh[i].dist, opts.minimax);
+            pulling.update(|k| on_surface[targets.pulling[k]].dist, opts.minimax);
+        }
+        let weights = [samples.weights.as_slice(), pulling.weights.as_slice()];
+        v = ls.solve(index, &on_mesh, &on_surface, weights, &mut row, v)?;
         seconds.solve += t2.elapsed().as_secs_f64();
     }
     let (mut state, fitted) = best.ok_or(SubdivError::Bug { level })?;
     state.triangles = ls.stencils.triangles;
     Ok((state, fitted.iter().map(|p| p.to_array()).collect()))
+}
+
+/// Lawson's update toward the smallest largest distance (Lawson 1961; Rice and Usow, Math.
+/// Comp. 22, 1968) for one set of correspondences: each one's weight is multiplied by its
+/// distance over the weighted mean distance, so that weight gathers where the surface and the
+/// mesh stay far apart. `weights` mixes these (a share `minimax`) with uniform ones, which keep
+/// the RMS error low. Both have mean 1.
+struct Lawson {
+    lawson: Vec<f64>,
+    weights: Vec<f64>,
+}
+
+impl Lawson {
+    fn new(n: usize) -> Lawson {
+        Lawson {
+            lawson: vec![1.0; n],
+            weights: vec![1.0; n],
+        }
+    }
+
+    fn update(&mut self, dist: impl Fn(usize) -> f64, minimax: f64) {
+        if minimax == 0.0 || self.lawson.is_empty() {
+            return;
+        }
+        let total: f64 = (0..self.lawson.len())
+            .map(|k| self.lawson[k] * dist(k))
+            .sum();
+        if !(total > 0.0 && total.is_finite()) {
+            return;
+        }
+        let n = self.lawson.len() as f64;
+        for (k, w) in self.lawson.iter_mut().enumerate() {
+            *w *= n * dist(k) / total;
+        }
+        for (p, &w) in self.weights.iter_mut().zip(&self.lawson) {
+            *p = (1.0 - minimax) + minimax * w;
+        }
+    }
 }
 
 /// What one level's fit keeps across its iterations: the sample stencils, the Laplacian, the
@@ -720,10 +796,11 @@ impl<'a> LevelSystem<'a> {
         index: &SurfaceIndex,
         on_mesh: &[Hit],
         on_surface: &[Hit],
+        [sample_weights, pull]: [&[f64]; 2],
         row: &mut Vec<(u32, f64)>,
         v: Vec<DVec3>,
     ) -> Result<Vec<DVec3>, SubdivError> {
-        let (b, foot_normals) = self.pull_feet(index, on_surface, row)?;
+        let (b, foot_normals) = self.pull_feet(index, on_surface, [sample_weights, pull], row)?;
         let (a, targets, metric, wa, wb) = (
             &self.stencils.matrix,
             self.targets,
@@ -734,13 +811,15 @@ impl<'a> LevelSystem<'a> {
         let bt = b.transpose();
         let sample_targets: Vec<DVec3> = on_mesh
             .iter()
-            .map(|h| metric.apply(h.normal, h.point) * wa)
+            .zip(sample_weights)
+            .map(|(h, &w)| metric.apply(h.normal, h.point) * (wa * w))
             .collect();
         let mesh_targets: Vec<DVec3> = targets
             .pulling
             .iter()
             .zip(&foot_normals)
-            .map(|(&k, &n)| metric.apply(n, targets.points[k]) * wb)
+            .zip(pull)
+            .map(|((&k, &n), &w)| metric.apply(n, targets.points[k]) * (wb * w))
             .collect();
         let rhs: Vec<DVec3> = self
             .at
@@ -759,10 +838,12 @@ impl<'a> LevelSystem<'a> {
             at: &self.at,
             wa,
             sample_normals: &sample_normals,
+            sample_weights,
             b: &b,
             bt: &bt,
             wb,
             foot_normals: &foot_normals,
+            pull,
             l: &self.laplacian,
             lt: &self.lt,
             wl: self.wl,
@@ -776,12 +857,14 @@ impl<'a> LevelSystem<'a> {
     }
 
     /// The mesh points' foot stencils `B` (rows of the stencils at their nearest surface
-    /// points) and the surface normals there; adds their outer products to the normal matrix,
-    /// reset to its fixed part first.
+    /// points) and the surface normals there; adds their outer products, weighted by `pull`,
+    /// to the normal matrix, reset to its fixed part first (uniform sample weights), and the
+    /// samples' for their weights other than 1.
     fn pull_feet(
         &mut self,
         index: &SurfaceIndex,
         on_surface: &[Hit],
+        [sample_weights, pull]: [&[f64]; 2],
         row: &mut Vec<(u32, f64)>,
     ) -> Result<(SparseMatrix, Vec<DVec3>), SubdivError> {
         let a = &self.stencils.matrix;
@@ -789,7 +872,15 @@ impl<'a> LevelSystem<'a> {
         let mut feet = RowBuilder::new(self.nc);
         let mut foot_normals = Vec::with_capacity(pulling.len());
         self.system.reset_to_fixed();
-        for &k in pulling {
+        for (i, &w) in sample_weights.iter().enumerate() {
+            if w != 1.0 {
+                let (c, x) = a.row(i);
+                row.clear();
+                row.extend(c.iter().copied().zip(x.iter().copied()));
+                self.system.add_outer(row, self.wa * (w - 1.0));
+            }
+        }
+        for (&k, &w) in pulling.iter().zip(pull) {
             let hit = &on_surface[k];
             let tri = &self.stencils.triangles[hit.tri as usize];
             combine(
@@ -798,7 +889,7 @@ impl<'a> LevelSystem<'a> {
                 barycentric(hit.point, &index.tris[hit.tri as usize]),
                 row,
             );
-            self.system.add_outer(row, self.wb);
+            self.system.add_outer(row, self.wb * w);
             feet.push_row(row);
             foot_normals.push(hit.normal);
         }
@@ -823,10 +914,14 @@ struct Coupled<'a> {
     at: &'a SparseMatrix,
     wa: f64,
     sample_normals: &'a [DVec3],
+    /// Each sample's weight, relative to `wa`.
+    sample_weights: &'a [f64],
     b: &'a SparseMatrix,
     bt: &'a SparseMatrix,
     wb: f64,
     foot_normals: &'a [DVec3],
+    /// Each mesh point's weight, relative to `wb`.
+    pull: &'a [f64],
     l: &'a SparseMatrix,
     lt: &'a SparseMatrix,
     wl: f64,
@@ -835,18 +930,25 @@ struct Coupled<'a> {
 
 impl Coupled<'_> {
     fn apply(&self, x: &[DVec3]) -> Vec<DVec3> {
-        let scaled = |y: Vec<DVec3>, normals: &[DVec3], w: f64| -> Vec<DVec3> {
-            y.into_iter()
-                .zip(normals)
-                .map(|(u, &n)| self.metric.apply(n, u) * w)
-                .collect()
-        };
-        let ya = self
-            .at
-            .apply_vec(&scaled(self.a.apply_vec(x), self.sample_normals, self.wa));
-        let yb = self
-            .bt
-            .apply_vec(&scaled(self.b.apply_vec(x), self.foot_normals, self.wb));
+        let metric = self.metric;
+        let ya: Vec<DVec3> = self
+            .a
+            .apply_vec(x)
+            .into_iter()
+            .zip(self.sample_normals)
+            .zip(self.sample_weights)
+            .map(|((u, &n), &w)| metric.apply(n, u) * (self.wa * w))
+            .collect();
+        let ya = self.at.apply_vec(&ya);
+        let yb: Vec<DVec3> = self
+            .b
+            .apply_vec(x)
+            .into_iter()
+            .zip(self.foot_normals)
+            .zip(self.pull)
+            .map(|((u, &n), &w)| metric.apply(n, u) * (self.wb * w))
+            .collect();
+        let yb = self.bt.apply_vec(&yb);
         let yl = self.lt.apply_vec(&self.l.apply_vec(x));
         (0..x.len())
             .map(|i| ya[i] + yb[i] + yl[i] * self.wl)
@@ -1091,7 +1193,31 @@ impl Normal {
 
 #[cfg(test)]
 mod tests {
-    use super::FitOptions;
+    use super::{FitOptions, Lawson};
+
+    #[test]
+    fn lawson_weights_gather_where_the_distance_is_largest() {
+        let d = [1.0, 2.0, 4.0, 1.0];
+        let mut uniform = Lawson::new(4);
+        uniform.update(|k| d[k], 0.0);
+        assert_eq!(uniform.weights, vec![1.0; 4]);
+        let mut w = Lawson::new(4);
+        for round in 1..=3 {
+            w.update(|k| d[k], 0.5);
+            let mean = w.weights.iter().sum::<f64>() / 4.0;
+            assert!((mean - 1.0).abs() < 1e-12, "round {round}: mean {mean}");
+            // The weights order like the distances, the farthest gaining each round.
+            assert!(w.weights[2] > w.weights[1] && w.weights[1] > w.weights[0]);
+            assert_eq!(w.weights[0], w.weights[3]);
+            assert!(w.weights.iter().all(|&x| x >= 0.5));
+        }
+        // After three rounds the Lawson part is d^3 / mean(d^3): 64 / 18.5 for the farthest.
+        assert!((w.lawson[2] - 64.0 / 18.5).abs() < 1e-12, "{}", w.lawson[2]);
+        // A set without distance (all zero) keeps its weights.
+        let before = w.weights.clone();
+        w.update(|_| 0.0, 0.5);
+        assert_eq!(w.weights, before);
+    }
 
     #[test]
     fn options_deserialize_over_the_defaults_and_refuse_unknown_fields() {
