@@ -72,7 +72,8 @@ pub struct FitOptions {
     /// reported maximum is not just the maximum at the points that were fitted. Default value:
     /// 1.
     pub measure_levels: usize,
-    /// Most closest-point iterations (solves) per level. Default value: 12.
+    /// Most closest-point iterations (solves) of least squares per level, and half as many of
+    /// the max-norm reweighting after them (see [`FitOptions::minimax`]). Default value: 12.
     pub iterations: usize,
     /// Weight of the Laplacian term relative to the mean squared distances (a pure number; see
     /// the module documentation). Default value: 1e-3.
@@ -95,8 +96,9 @@ pub struct FitOptions {
     pub coarse_first: bool,
     /// Share of the correspondences' weight that follows Lawson's update toward the smallest
     /// maximum distance, in `[0, 1)`; the rest stays uniform, for the RMS error. Each level
-    /// starts with least squares (uniform weights) and turns the update on when they stop
-    /// improving or at half the iterations; 0 keeps least squares throughout. Default value:
+    /// starts with least squares (uniform weights) and, when they stop improving or after
+    /// `iterations`, goes on with the update for up to `iterations / 2` more; 0 keeps least
+    /// squares alone. Default value:
     /// 0.3 (one level from a 700-vertex cage, max-norm error: horse 1.02e-2 -> 6.3e-3,
     /// armadillo 1.91e-2 -> 1.52e-2, rocker arm 5.5e-3 -> 6.6e-3).
     pub minimax: f64,
@@ -628,8 +630,8 @@ fn fit_level(
     let mut surface: Option<SurfaceIndex> = None;
     let mut samples = Lawson::new(ls.stencils.matrix.rows());
     let mut pulling = Lawson::new(targets.pulling.len());
-    let mut reweighing = false;
-    for iteration in 0..=opts.iterations {
+    let mut reweigh_from: Option<usize> = None;
+    for iteration in 0.. {
         let t1 = Instant::now();
         let points = ls.stencils.matrix.apply_vec(&v);
         let index = match surface.as_mut() {
@@ -662,20 +664,19 @@ fn fit_level(
         }
         best_max = best_max.min(errors.max);
         best_rms = best_rms.min(errors.rms);
-        if iteration == opts.iterations {
-            break;
-        }
-        // Least squares first, while they make progress and for at most half the iterations
-        // (the RMS error falls); then Lawson's weights, while either error falls.
-        let halfway = iteration >= opts.iterations / 2;
-        if !reweighing && opts.minimax > 0.0 && (!improved || halfway) {
-            reweighing = true;
-        } else if !improved {
-            break;
+        // Least squares first, while they make progress, for up to `iterations` solves (the
+        // RMS error falls); then Lawson's weights for up to half as many more, while either
+        // error still beats its best.
+        let least_squares_done = !improved || iteration == opts.iterations;
+        match reweigh_from {
+            None if least_squares_done && opts.minimax > 0.0 => reweigh_from = Some(iteration),
+            None if least_squares_done => break,
+            Some(from) if !improved || iteration == from + opts.iterations / 2 => break,
+            _ => {}
         }
 
         let t2 = Instant::now();
-        if reweighing {
+        if reweigh_from.is_some() {
             samples.update(|i| on_mesh[i].dist, opts.minimax);
             pulling.update(|k| on_surface[targets.pulling[k]].dist, opts.minimax);
         }
