@@ -90,6 +90,9 @@ const TIGHTEN_HALVINGS: usize = 2;
 /// volume ratios settle after about five (0.01-0.015 lower than without).
 const RELAX_ROUNDS: usize = 5;
 
+/// Relative volume gain below which a round of relaxation ends them.
+const RELAX_GAIN: f64 = 1e-6;
+
 /// Weight of the distance term in the collapse cost (see `State::distance_cost`).
 const DIST_WEIGHT: f64 = 1.0;
 
@@ -441,12 +444,20 @@ impl<'a> Collapses<'a> {
         let (st, stats) = (&mut self.st, &mut self.stats);
         stats.moves += st.tighten(TIGHTEN_PASSES);
         // Relaxing evens out the triangles, which frees moves the tightening could not make.
+        let mut volume = st.volume();
         for _ in 0..RELAX_ROUNDS {
             let moved = st.relax();
             if moved == 0 {
                 break;
             }
             stats.moves += moved + st.tighten(TIGHTEN_PASSES);
+            // A round that freed nothing leaves the next one nothing to free either (on the
+            // horse at 250 vertices, four such rounds took 2 s).
+            let now = st.volume();
+            if now > volume * (1.0 - RELAX_GAIN) {
+                break;
+            }
+            volume = now;
         }
         // Moving vertices together frees what single moves cannot: a face at the margin
         // turns about its contact while its corners move in and out.

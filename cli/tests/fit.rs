@@ -166,7 +166,11 @@ fn bad_fit_input_names_the_file() {
         (&missing, vec![], "missing.obj"),
         (&tri, vec!["--scheme", "catmull-clark"], "quads"),
         (&tri, vec!["--smoothness=-1"], "smoothness"),
-        (&tri, vec!["--minimax=1"], "--minimax 1 must be at least 0 and below 1"),
+        (
+            &tri,
+            vec!["--minimax=1"],
+            "--minimax 1 must be at least 0 and below 1",
+        ),
     ] {
         let mut args = vec!["fit", m, "--cage", cage.to_str().unwrap(), "-o", o];
         args.extend(extra);
