@@ -852,13 +852,15 @@ fn fit_corpus_mesh(file: &str, quads: bool, bounds: [f64; 2]) {
 
 #[test]
 fn fits_fandisk_with_loop() {
-    // Measured: 4.4e-3 after one level, 1.9e-3 after two (the paper: 7.764e-3 after one).
-    fit_corpus_mesh("fandisk.obj", false, [1e-2, 4e-3]);
+    // Measured: 2.5e-3 after one level, 2.2e-3 after a second fit from that one (least squares
+    // alone: 4.4e-3 and 1.9e-3; the paper: 7.764e-3 after one).
+    fit_corpus_mesh("fandisk.obj", false, [4e-3, 4e-3]);
 }
 
 #[test]
 fn fits_rocker_arm_with_loop() {
-    // Measured: 1.05e-2 after one level, 5.2e-3 after two. The largest distance is from a mesh
+    // Measured: 9.7e-3 after one level, 5.5e-3 after a second fit from that one (least squares
+    // alone: 1.05e-2 and 5.2e-3). The largest distance is from a mesh
     // vertex at a sharp corner near the end of the arm (the normals of its faces spread over
     // more than 90 degrees), which the smooth surface of one level rounds off.
     fit_corpus_mesh("rocker-arm.obj", false, [1.5e-2, 7e-3]);
@@ -866,8 +868,8 @@ fn fits_rocker_arm_with_loop() {
 
 #[test]
 fn fits_fandisk_with_catmull_clark() {
-    // Measured: 7.6e-3 after one level.
-    fit_corpus_mesh("fandisk.obj", true, [1e-2, f64::INFINITY]);
+    // Measured: 4.4e-3 after one level (least squares alone: 7.6e-3).
+    fit_corpus_mesh("fandisk.obj", true, [6e-3, f64::INFINITY]);
 }
 
 #[test]

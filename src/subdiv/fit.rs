@@ -931,25 +931,25 @@ struct Coupled<'a> {
 
 impl Coupled<'_> {
     fn apply(&self, x: &[DVec3]) -> Vec<DVec3> {
-        let metric = self.metric;
-        let ya: Vec<DVec3> = self
-            .a
-            .apply_vec(x)
-            .into_iter()
-            .zip(self.sample_normals)
-            .zip(self.sample_weights)
-            .map(|((u, &n), &w)| metric.apply(n, u) * (self.wa * w))
-            .collect();
-        let ya = self.at.apply_vec(&ya);
-        let yb: Vec<DVec3> = self
-            .b
-            .apply_vec(x)
-            .into_iter()
-            .zip(self.foot_normals)
-            .zip(self.pull)
-            .map(|((u, &n), &w)| metric.apply(n, u) * (self.wb * w))
-            .collect();
-        let yb = self.bt.apply_vec(&yb);
+        // `M^T (w M_n (M x))` for one set of correspondences: rows, their normals and weights.
+        let term = |m: &SparseMatrix, mt: &SparseMatrix, normals: &[DVec3], w: &[f64], scale| {
+            let y: Vec<DVec3> = m
+                .apply_vec(x)
+                .into_iter()
+                .zip(normals)
+                .zip(w)
+                .map(|((u, &n), &k)| self.metric.apply(n, u) * (scale * k))
+                .collect();
+            mt.apply_vec(&y)
+        };
+        let ya = term(
+            self.a,
+            self.at,
+            self.sample_normals,
+            self.sample_weights,
+            self.wa,
+        );
+        let yb = term(self.b, self.bt, self.foot_normals, self.pull, self.wb);
         let yl = self.lt.apply_vec(&self.l.apply_vec(x));
         (0..x.len())
             .map(|i| ya[i] + yb[i] + yl[i] * self.wl)
