@@ -512,18 +512,25 @@ def fit(
     levels: int = 1,
     iterations: int = 12,
     smoothness: float = 1e-3,
+    minimax: float = 0.3,
 ) -> Fit:
     """Fits a subdivision surface to the mesh with the cage as initial control mesh: Loop for
     a triangle cage ((k, 3) faces), Catmull-Clark for a quad cage ((k, 4) faces, e.g.
     ``Cage.quads``). ``levels`` refinements of the cage are fitted (coarser first), at most
-    ``iterations`` solves each, with a ``smoothness`` weight on the Laplacian term."""
+    ``iterations`` solves each, with a ``smoothness`` weight on the Laplacian term; then up to
+    half as many solves in which a share ``minimax`` (in [0, 1)) of the weight moves to where
+    surface and mesh are farthest apart, for a lower max-norm error (0: least squares alone)."""
     m = _mesh(vertices, faces)
     cv = _points(cage_vertices, "cage_vertices")
     cf = _faces(cage_faces, "cage_faces", len(cv), corners=(3, 4))
     s = _float("smoothness", smoothness)
     if s is None or s < 0:
         raise _option_error("smoothness", f"must be zero or positive, got {smoothness}")
-    out = _core.fit(*m, cv, cf, _int("levels", levels, 0), _int("iterations", iterations, 1), s)
+    mm = _float("minimax", minimax)
+    if mm is None or not 0 <= mm < 1:
+        raise _option_error("minimax", f"must be at least 0 and below 1, got {minimax}")
+    levels_, its = _int("levels", levels, 0), _int("iterations", iterations, 1)
+    out = _core.fit(*m, cv, cf, levels_, its, s, mm)
     return Fit(*out[:4], report=json.loads(out[4]))
 
 

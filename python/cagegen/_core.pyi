@@ -74,6 +74,7 @@ def fit(
     levels: int,
     iterations: int,
     smoothness: float,
+    minimax: float,
 ) -> tuple[F64, I64, F64, I64, str]: ...
 def render(
     vertices: F64,

@@ -113,7 +113,7 @@ fn subdiv_failure(e: SubdivError) -> Failure {
 }
 
 fn fit_keyword(name: &str) -> &'static str {
-    ["levels", "iterations", "smoothness", "tolerance"]
+    ["levels", "iterations", "smoothness", "tolerance", "minimax"]
         .into_iter()
         .find(|k| name.contains(k))
         .unwrap_or("options")
@@ -361,7 +361,7 @@ pub fn fit(
     quads: Option<Vec<[u32; 4]>>,
     levels: usize,
     iterations: usize,
-    smoothness: f64,
+    [smoothness, minimax]: [f64; 2],
 ) -> Result<FitOut> {
     let control = match (triangles, quads) {
         (_, Some(quads)) => ControlMesh::Quads {
@@ -377,7 +377,8 @@ pub fn fit(
     let opts = FitOptions::default()
         .with_levels(levels)
         .with_iterations(iterations)
-        .with_smoothness(smoothness);
+        .with_smoothness(smoothness)
+        .with_minimax(minimax);
     let r = subdiv::fit(&tri(mesh), &control, &opts).map_err(subdiv_failure)?;
     let scheme = match r.control.scheme() {
         subdiv::Scheme::Loop => "loop",
@@ -388,6 +389,7 @@ pub fn fit(
         "levels": levels,
         "iterations_per_level": iterations,
         "smoothness": smoothness,
+        "minimax": minimax,
         "normalization": "mesh bounding box centred, longest side 2 ([-1, 1]^3)",
         "scale": r.scale,
         "max_error": r.max_error,

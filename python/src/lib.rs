@@ -321,6 +321,7 @@ fn fit<'py>(
     levels: usize,
     iterations: usize,
     smoothness: f64,
+    minimax: f64,
 ) -> PyResult<FitResult<'py>> {
     let m = mesh(&vertices, &faces_)?;
     let cv = points(&cage_vertices)?;
@@ -330,7 +331,7 @@ fn fit<'py>(
         (Some(faces::<3>(&cage_faces)?), None)
     };
     let r = run(py, move || {
-        core::fit(m, cv, tris, quads, levels, iterations, smoothness)
+        core::fit(m, cv, tris, quads, levels, iterations, [smoothness, minimax])
     })?;
     let k = r.control_faces.first().map_or(3, Vec::len);
     let flat: Vec<i64> = r

@@ -340,6 +340,25 @@ def test_fit_loop_and_catmull_clark(sphere):
     with pytest.raises(cagegen.OptionError) as e:
         cagegen.fit(v, f, c.vertices, c.faces, levels=-1)
     assert e.value.option == "levels"
+    for bad in (1.0, -0.1, float("nan")):
+        with pytest.raises(cagegen.OptionError) as e:
+            cagegen.fit(v, f, c.vertices, c.faces, minimax=bad)
+        assert e.value.option == "minimax"
+
+
+def test_fit_minimax_reweighting_is_passed_through(sphere):
+    # Least squares alone stop at the iteration budget; the reweighting adds solves after
+    # them, and the report says which share was used.
+    v, f = sphere
+    c = cagegen.cage(v, f, resolution=6)
+    plain = cagegen.fit(v, f, c.vertices, c.faces, iterations=4, minimax=0.0)
+    mixed = cagegen.fit(v, f, c.vertices, c.faces, iterations=4)
+    assert plain.report["minimax"] == 0.0 and mixed.report["minimax"] == 0.3
+    assert len(mixed.report["iterations"]) > len(plain.report["iterations"])
+    # The least-squares states come first in both, and the best is kept: on the fitting
+    # samples the reweighted fit is never worse.
+    best = [min(it["max_error"] for it in r.report["iterations"]) for r in (plain, mixed)]
+    assert best[1] <= best[0]
 
 
 def _png_size(data: bytes) -> tuple[int, int]:
