@@ -27,9 +27,10 @@
 //! per level and only the numeric one each iteration.
 //!
 //! The error that matters for a fit is usually the max-norm one, which least squares do not
-//! minimise: once they stop improving, each correspondence's weight is multiplied by its
-//! distance over the weighted mean (Lawson's algorithm for minimax approximation, mixed with
-//! uniform weights by `minimax`), so the fit moves toward the points left farthest.
+//! minimise: once they stop improving (or use up their iterations), each correspondence's
+//! weight is multiplied by its distance over the weighted mean (Lawson's algorithm for minimax
+//! approximation, mixed with uniform weights by `minimax`), so the fit moves toward the points
+//! left farthest.
 //!
 //! Each iteration logs the two-sided max-norm (Hausdorff) and RMS distances between the sampled
 //! surface and the mesh: samples to the mesh, and mesh vertices and face centroids to the
@@ -98,9 +99,9 @@ pub struct FitOptions {
     /// maximum distance, in `[0, 1)`; the rest stays uniform, for the RMS error. Each level
     /// starts with least squares (uniform weights) and, when they stop improving or after
     /// `iterations`, goes on with the update for up to `iterations / 2` more; 0 keeps least
-    /// squares alone. Default value:
-    /// 0.3 (one level from a 700-vertex cage, max-norm error: horse 1.02e-2 -> 6.3e-3,
-    /// armadillo 1.91e-2 -> 1.52e-2, rocker arm 5.5e-3 -> 6.6e-3).
+    /// squares alone. Default value: 0.3 (one level from a 700-vertex cage, max-norm error
+    /// against least squares alone: horse 7.4e-3 against 1.02e-2, armadillo 1.48e-2 against
+    /// 1.91e-2, rocker arm 5.1e-3 against 5.5e-3).
     pub minimax: f64,
 }
 
