@@ -1282,22 +1282,33 @@ mod tests {
     #[test]
     fn the_descent_keeps_the_cage_valid_and_lowers_its_volume() {
         let mesh = torus(64, 24);
-        let c = crate::cage(&mesh, &crate::CageOptions::default().with_resolution(14)).unwrap();
-        let margin = c.report.margin;
+        let (pos, tris, margin) = voxel_cage(&mesh);
         let index = MeshIndex::new(&mesh);
-        let pos: Vec<DVec3> = c.mesh.positions.iter().map(|&p| DVec3::from(p)).collect();
-        let mut st = State::new(&pos, &c.mesh.triangles, &index, margin);
+        let mut st = State::new(&pos, &tris, &index, margin);
         let before = st.volume();
         let moved = st.descend(DESCENT_STEPS);
         assert!(moved > 0);
         assert!(st.volume() < 0.99 * before, "{} -> {}", before, st.volume());
         let (p, t) = st.compact();
+        assert_valid(&mesh, &p, t, margin);
+    }
+
+    /// The plain resolution-14 cage of `mesh`: positions, triangles and its margin.
+    fn voxel_cage(mesh: &crate::TriMesh) -> (Vec<DVec3>, Vec<[u32; 3]>, f64) {
+        let c = crate::cage(mesh, &crate::CageOptions::default().with_resolution(14)).unwrap();
+        let pos = c.mesh.positions.iter().map(|&p| DVec3::from(p)).collect();
+        (pos, c.mesh.triangles, c.report.margin)
+    }
+
+    /// Asserts that the independent checker finds the cage valid around `mesh` at `margin`
+    /// (which includes a gap of at least the margin).
+    fn assert_valid(mesh: &crate::TriMesh, p: &[DVec3], t: Vec<[u32; 3]>, margin: f64) {
         let cage = crate::TriMesh {
             positions: p.iter().map(|p| p.to_array()).collect(),
             triangles: t,
         };
         let r = crate::check(
-            &mesh,
+            mesh,
             &cage,
             &crate::CheckOptions::default().with_margin(margin),
         );
@@ -1316,11 +1327,9 @@ mod tests {
     #[test]
     fn the_refinement_keeps_the_count_and_never_loses_ground() {
         let mesh = torus(64, 24);
-        let c = crate::cage(&mesh, &crate::CageOptions::default().with_resolution(14)).unwrap();
-        let margin = c.report.margin;
+        let (pos, tris, margin) = voxel_cage(&mesh);
         let index = MeshIndex::new(&mesh);
-        let pos: Vec<DVec3> = c.mesh.positions.iter().map(|&p| DVec3::from(p)).collect();
-        let mut run = Collapses::new(&pos, &c.mesh.triangles, &index, margin);
+        let mut run = Collapses::new(&pos, &tris, &index, margin);
         let go = |_: usize| true;
         run.collapse_to(60, &go).unwrap();
         run.polish();
@@ -1333,15 +1342,6 @@ mod tests {
             "{} > {before}",
             farthest(&mut after)
         );
-        let cage = crate::TriMesh {
-            positions: p.iter().map(|p| p.to_array()).collect(),
-            triangles: t,
-        };
-        let r = crate::check(
-            &mesh,
-            &cage,
-            &crate::CheckOptions::default().with_margin(margin),
-        );
-        assert!(r.valid, "{:?}", r.failures);
+        assert_valid(&mesh, &p, t, margin);
     }
 }
