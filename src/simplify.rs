@@ -24,20 +24,23 @@
 //! or slanted in a cone around it (which slides along a face already at the margin), and edges are
 //! flipped where that lowers the volume, in passes until nothing changes. Relaxation: a few rounds
 //! of tangential smoothing (each vertex toward its neighbours' centroid in its tangent plane)
-//! evening out the triangles, each followed by the tightening again. Joint descent: a quadratic
+//! and of flips between nearly coplanar faces that raise their smallest angle, evening out the
+//! triangles, each followed by the tightening again. Joint descent: a quadratic
 //! program moves every vertex at once down the volume's gradient, within a trust radius, under
 //! linear constraints that keep each face off the mesh points nearest to it (solved by
 //! Hildreth's method), and the steps are applied one vertex at a time; single-vertex moves stop
 //! as soon as every face around a vertex touches, where a joint step still turns faces about
-//! their contacts. Refinement: the collapse order never looks at the farthest distance from the
+//! their contacts. Shape rounds: relaxation and tightening again, now refusing the flips that
+//! make a triangle under 10 degrees, since the descent leaves long triangles behind (Nested
+//! Cages' triangles, the yardstick, are nearly all above 10 degrees). Refinement: the collapse order never looks at the farthest distance from the
 //! mesh, which is what the Hausdorff distance measures, so last come rounds that split an edge
 //! of the face farthest from the mesh, pull the new vertex in, and collapse the cheapest edge
 //! elsewhere with the reach set to the farthest distance so far (so no collapse puts a point
 //! farther out); the cage of the smallest farthest distance is kept.
 
 use crate::geom::bvh::Aabb;
-use crate::geom::predicates::{closest_point_triangle, tri_aabb, Tri};
-use crate::guard::{Collapse, GuardedCage, Tolerances};
+use crate::geom::predicates::{closest_point_triangle, smallest_angle, tri_aabb, Tri};
+use crate::guard::{Collapse, Flip, GuardedCage, Tolerances};
 use crate::mesh::MeshIndex;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -131,8 +134,29 @@ const REFINE_PER: usize = 4;
 /// Rounds of [`Collapses::refine`] without a new smallest farthest distance before it stops.
 const REFINE_PATIENCE: usize = 12;
 
-/// Weight of the squared edge length in the collapse cost.
-const EDGE_WEIGHT: f64 = 0.05;
+/// Weight of the squared edge length in the collapse cost. With the shape rules below, 0.2 was
+/// tighter and better shaped than 0.05 on the Kitten, torus and fandisk at 250 vertices and the
+/// Kitten at 1000 (BENCHMARKS.md, session 9); 1.0 was looser on the fandisk.
+const EDGE_WEIGHT: f64 = 0.2;
+
+/// In the last rounds of the polish ([`SHAPE_ROUNDS`]), a volume-lowering flip may not make a
+/// triangle whose smallest angle is under this many degrees, unless one of the two it replaces
+/// already was. Held from the start of the polish, the rule left fewer slivers but cost the
+/// elephant 0.003 of volume ratio at 250 vertices (1.109 against 1.104).
+const FLIP_SMALLEST_ANGLE: f64 = 10.0;
+
+/// Rounds of relaxation and tightening after the descent, under [`FLIP_SMALLEST_ANGLE`]: the
+/// descent's joint steps leave long triangles behind (a fifth of the Kitten's under 10 degrees
+/// at 1000 vertices), and three rounds took that to 5 % at about no cost in volume; six did no
+/// better.
+const SHAPE_ROUNDS: usize = 3;
+
+/// Shape flips: between faces whose normals are at most this many degrees apart (so the flip
+/// hardly moves the surface) ...
+const SHAPE_FLAT: f64 = 30.0;
+
+/// ... that raise the pair's smallest angle by at least this many degrees.
+const SHAPE_GAIN: f64 = 1.0;
 
 /// A symmetric 4x4 quadric `[A b; b^T c]` for the squared distance to a set of planes.
 #[derive(Clone, Copy, Debug, Default)]
@@ -200,6 +224,9 @@ struct State<'a> {
     /// Each face's farthest lattice point from the mesh and the corner starting the edge
     /// nearest it ([`State::farthest_face`]), NaN until asked for and whenever the face changes.
     face_far: Vec<(f64, usize)>,
+    /// Whether the volume-lowering flips keep [`FLIP_SMALLEST_ANGLE`] (the polish's last
+    /// rounds).
+    keep_shape: bool,
 }
 
 /// Simplifies the cage (`positions`, `triangles`) to each of `targets` (vertex counts, in
@@ -464,6 +491,11 @@ impl<'a> Collapses<'a> {
         for _ in 0..DESCENT_ROUNDS {
             stats.moves += st.descend(DESCENT_STEPS) + st.tighten(1);
         }
+        st.keep_shape = true;
+        for _ in 0..SHAPE_ROUNDS {
+            stats.moves += st.relax() + st.tighten(1);
+        }
+        st.keep_shape = false;
     }
 }
 
@@ -494,6 +526,7 @@ impl<'a> State<'a> {
             refused: std::collections::HashMap::new(),
             face_term: vec![f64::NAN; triangles.len()],
             face_far: vec![(f64::NAN, 0); triangles.len()],
+            keep_shape: false,
         }
     }
 
@@ -797,7 +830,63 @@ impl<'a> State<'a> {
                 done += 1;
             }
         }
-        done
+        done + self.shape_flips()
+    }
+
+    /// Flips each edge between nearly coplanar faces ([`SHAPE_FLAT`]) whose flip raises the
+    /// pair's smallest angle by [`SHAPE_GAIN`], when the guarded cage accepts it; returns the
+    /// flips done. The volume may rise a little; the tightening that follows takes it back.
+    fn shape_flips(&mut self) -> usize {
+        let cos_flat = SHAPE_FLAT.to_radians().cos();
+        let mut flips = 0;
+        for f in 0..self.cage.triangles().len() {
+            if !self.cage.face_alive(f) {
+                continue;
+            }
+            for k in 0..3 {
+                let t = self.cage.triangles()[f];
+                let Ok(fl) = self.cage.flip(f as u32, t[k], t[(k + 1) % 3]) else {
+                    continue;
+                };
+                let (before, after) = self.flip_shapes(&fl);
+                if self.flip_cos(&fl) < cos_flat || after < before + SHAPE_GAIN {
+                    continue;
+                }
+                if self.cage.try_flip(&fl).is_ok() {
+                    self.forget_face(fl.f);
+                    self.forget_face(fl.g);
+                    flips += 1;
+                    break;
+                }
+            }
+        }
+        flips
+    }
+
+    /// The smallest angle of the two faces of `fl` before and after the flip, in degrees.
+    fn flip_shapes(&self, fl: &Flip) -> (f64, f64) {
+        let corners = |t: [u32; 3]| t.map(|i| self.pos(i));
+        let [nf, ng] = fl.new_faces();
+        let before =
+            smallest_angle(&self.cage.corners(fl.f)).min(smallest_angle(&self.cage.corners(fl.g)));
+        let after = smallest_angle(&corners(nf)).min(smallest_angle(&corners(ng)));
+        (before, after)
+    }
+
+    /// Whether the flip `fl` makes a triangle under [`FLIP_SMALLEST_ANGLE`] where there was
+    /// none.
+    fn makes_sliver(&self, fl: &Flip) -> bool {
+        let (before, after) = self.flip_shapes(fl);
+        after < FLIP_SMALLEST_ANGLE.min(before)
+    }
+
+    /// The cosine of the angle between the normals of the two faces of `fl`.
+    fn flip_cos(&self, fl: &Flip) -> f64 {
+        let normal = |f: u32| {
+            let [a, b, c] = self.cage.corners(f);
+            (b - a).cross(c - a).normalize_or_zero()
+        };
+        normal(fl.f).dot(normal(fl.g))
     }
 
     /// One pass of volume-lowering edge flips; returns the flips done.
@@ -829,13 +918,15 @@ impl<'a> State<'a> {
         flips
     }
 
-    /// Flips edge (`a`, `b`) of face `f` when that lowers the volume and the guarded cage
-    /// accepts the two new faces.
+    /// Flips edge (`a`, `b`) of face `f` when that lowers the volume, makes no sliver in the
+    /// polish's last rounds ([`State::makes_sliver`]) and the guarded cage accepts the two new
+    /// faces.
     fn try_flip(&mut self, f: u32, a: u32, b: u32) -> bool {
         let Ok(fl) = self.cage.flip(f, a, b) else {
             return false;
         };
-        if self.flip_gain_too_small(fl.f, fl.g, fl.new_faces(), fl.abcd)
+        if self.keep_shape && self.makes_sliver(&fl)
+            || self.flip_gain_too_small(fl.f, fl.g, fl.new_faces(), fl.abcd)
             || self.cage.try_flip(&fl).is_err()
         {
             return false;

@@ -128,3 +128,22 @@ fn an_inward_cage_is_caught() {
     let r = check(&mesh, &cage, &CheckOptions::default());
     assert!(!r.valid && !r.cage.outward && r.cage.oriented);
 }
+
+#[test]
+fn triangle_shape_counts_the_slivers_and_the_median_smallest_angle() {
+    let mesh = sphere([0.5, 0.5, 0.5], 0.2, 12);
+    // A unit box: every triangle is half a square, 45 degrees at its smallest.
+    let r = check(&mesh, &cuboid([0.0; 3], [1.0; 3]), &CheckOptions::default());
+    let s = r.cage.shape;
+    assert_eq!(s.under_10_degrees, 0.0);
+    assert!((s.median_smallest_angle - 45.0).abs() < 1e-9, "{s:?}");
+    assert!((s.smallest_angle - 45.0).abs() < 1e-9, "{s:?}");
+    // A slab 0.05 thick: its eight side triangles have atan(0.05) = 2.86 degrees, the four on
+    // top and bottom 45; the median of twelve lies between the sixth and seventh, both slivers.
+    let slab = cuboid([0.0; 3], [1.0, 1.0, 0.05]);
+    let s = check(&mesh, &slab, &CheckOptions::default()).cage.shape;
+    let thin = 0.05f64.atan().to_degrees();
+    assert!((s.under_10_degrees - 8.0 / 12.0).abs() < 1e-12, "{s:?}");
+    assert!((s.median_smallest_angle - thin).abs() < 1e-9, "{s:?}");
+    assert!((s.smallest_angle - thin).abs() < 1e-9, "{s:?}");
+}

@@ -136,6 +136,30 @@ fn cages_of_500_faces_are_tight() {
     }
 }
 
+/// The 250-vertex cages' triangles: at most this share under 10 degrees, and at least this
+/// median smallest angle. Before the shape rounds of the polish (session 9) the shares were
+/// 1.6, 37.7, 5.8, 4.2 and 16.1 % and the medians 37.0, 14.4, 33.7, 29.5 and 25.1 degrees, so
+/// every share bound and three of the median bounds failed.
+#[test]
+fn cages_of_500_faces_are_well_shaped() {
+    for (file, under_10, median) in [
+        ("torus.STL", 0.01, 35.0),
+        ("fandisk.obj", 0.25, 20.0),
+        ("Kitten.off", 0.05, 33.0),
+        ("elephant.obj", 0.03, 30.5),
+        ("horse.ply", 0.13, 26.5),
+    ] {
+        let Some((mesh, c)) = at_250(file) else {
+            return;
+        };
+        let s = check(mesh, &c.mesh, &CheckOptions::default().with_hull(false))
+            .cage
+            .shape;
+        assert!(s.under_10_degrees <= under_10, "{file}: {s:?}");
+        assert!(s.median_smallest_angle >= median, "{file}: {s:?}");
+    }
+}
+
 /// The torus's hole stays open: every point of the disc of half the hole's radius about the
 /// axis, in the middle plane, is outside the cage. Collapses that web across the hole used to
 /// close it down to a thin prism around the axis.

@@ -685,6 +685,13 @@ fn run_check(a: &CheckArgs) -> Result<u8, Failure> {
         t.hausdorff,
         t.mean_distance
     );
+    let sh = &r.cage.shape;
+    println!(
+        "triangles: {:.1}% with a smallest angle under 10 degrees, median smallest angle {:.1}, smallest {:.2} (degrees)",
+        100.0 * sh.under_10_degrees,
+        sh.median_smallest_angle,
+        sh.smallest_angle
+    );
     if r.valid {
         println!("VALID");
     } else {

@@ -245,6 +245,20 @@ def test_check_reports_invalid_cage(sphere):
     ok = cagegen.check(v, f, 2.0 * v, f)
     assert ok["valid"], ok["failures"]
     assert ok["enclosure"]["min_gap"] > 0.5
+    # The triangle shape figures agree with numpy's smallest angles of the same triangles.
+    c = 2.0 * v
+    a, b, d = c[f[:, 0]], c[f[:, 1]], c[f[:, 2]]
+
+    def angle(p, q, r):
+        u, w = q - p, r - p
+        cos = (u * w).sum(1) / np.linalg.norm(u, axis=1) / np.linalg.norm(w, axis=1)
+        return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+    smallest = np.minimum(np.minimum(angle(a, b, d), angle(b, d, a)), angle(d, a, b))
+    shape = ok["cage"]["shape"]
+    assert shape["under_10_degrees"] == pytest.approx((smallest < 10.0).mean())
+    assert shape["median_smallest_angle"] == pytest.approx(np.median(smallest), abs=1e-6)
+    assert shape["smallest_angle"] == pytest.approx(smallest.min(), abs=1e-6)
 
 
 # ------------------------------------------------------------------------------------------

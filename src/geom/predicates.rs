@@ -86,6 +86,19 @@ pub fn not_flipped_nor_sliver(t: &Tri, n0: DVec3, min_ratio: f64) -> bool {
     n.dot(n0) > 0.0 && n.length() > min_ratio * longest
 }
 
+/// The smallest interior angle of triangle `t`, in degrees (0 for a degenerate one): the
+/// shape measure of the cage's triangles that the check reports and the polish keeps up.
+pub fn smallest_angle(t: &Tri) -> f64 {
+    let at = |p: DVec3, q: DVec3, r: DVec3| (q - p).angle_between(r - p);
+    let a = at(t[0], t[1], t[2]).min(at(t[1], t[2], t[0]));
+    let m = a.min(at(t[2], t[0], t[1])).to_degrees();
+    if m.is_nan() {
+        0.0
+    } else {
+        m
+    }
+}
+
 /// Whether the three points are exactly collinear (or coincide).
 pub fn is_degenerate(t: &Tri) -> bool {
     nondegenerate_axis(t).is_none()
@@ -555,6 +568,26 @@ mod tests {
 
     fn t(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> Tri {
         [DVec3::from(a), DVec3::from(b), DVec3::from(c)]
+    }
+
+    #[test]
+    fn smallest_angles_of_known_triangles() {
+        let h = 3f64.sqrt() / 2.0;
+        let equilateral = t([0., 0., 0.], [1., 0., 0.], [0.5, h, 0.]);
+        assert!((smallest_angle(&equilateral) - 60.0).abs() < 1e-9);
+        let right = t([0., 0., 0.], [1., 0., 0.], [0., 1., 0.]);
+        assert!((smallest_angle(&right) - 45.0).abs() < 1e-9);
+        // Opposite a side of 0.1 against two of about 1: atan(0.1) = 5.71 degrees.
+        let thin = t([0., 0., 0.], [1., 0., 0.], [1., 0.1, 0.]);
+        assert!((smallest_angle(&thin) - 0.1f64.atan().to_degrees()).abs() < 1e-9);
+        assert_eq!(
+            smallest_angle(&t([0., 0., 0.], [1., 0., 0.], [2., 0., 0.])),
+            0.0
+        );
+        assert_eq!(
+            smallest_angle(&t([0., 0., 0.], [0., 0., 0.], [2., 0., 0.])),
+            0.0
+        );
     }
 
     #[test]
