@@ -151,6 +151,10 @@ const FLIP_SMALLEST_ANGLE: f64 = 10.0;
 /// better.
 const SHAPE_ROUNDS: usize = 3;
 
+/// Rounds of relaxation and tightening a simplification may spend to go on when no collapse
+/// passes at the widest reach, before it reports [`SimplifyError::Stuck`].
+const UNSTICK_ROUNDS: usize = 4;
+
 /// Shape flips: between faces whose normals are at most this many degrees apart (so the flip
 /// hardly moves the surface) ...
 const SHAPE_FLAT: f64 = 30.0;
@@ -266,6 +270,9 @@ struct Collapses<'a> {
     stats: SimplifyStats,
     /// Whether a collapse was done since every edge was last pushed.
     progressed: bool,
+    /// Rounds of relaxation and tightening done so far to go on when nothing collapses at the
+    /// widest reach ([`UNSTICK_ROUNDS`]).
+    unsticks: usize,
     /// Whether an empty queue widens the reach (or allows outward positions) and goes on;
     /// off in the refinement, whose reach is a bound it must keep.
     may_widen: bool,
@@ -294,6 +301,7 @@ impl<'a> Collapses<'a> {
             heap,
             stats: SimplifyStats::default(),
             progressed: true,
+            unsticks: 0,
             may_widen: true,
         }
     }
@@ -367,6 +375,16 @@ impl<'a> Collapses<'a> {
                 self.progressed = false;
                 st.push_all(&mut self.heap);
                 return Ok(());
+            }
+            if self.unsticks < UNSTICK_ROUNDS {
+                // Moving the vertices and flipping edges changes what every collapse meets
+                // (a tetrahedron's nested cages of 40 and 12 vertices stopped at 15 without).
+                self.unsticks += 1;
+                if st.relax() + st.tighten(TIGHTEN_PASSES) > 0 {
+                    st.refused.clear();
+                    st.push_all(&mut self.heap);
+                    return Ok(());
+                }
             }
             return Err(SimplifyError::Stuck {
                 reached: st.alive(),
