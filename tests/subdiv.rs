@@ -914,3 +914,55 @@ fn fitting_is_scale_free() {
     check_fit("ellipsoid", &mesh, &a);
     assert!(a.max_error < 1e-2, "ellipsoid: max {}", a.max_error);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Fits of shapes built here (issue 18, item 5)
+// ---------------------------------------------------------------------------------------------
+
+/// A closed 2-manifold of the union of the overlapping parts of `soup`: their plain voxel cage
+/// at resolution 128, which stands about half a voxel (0.2 % of the extent) off the parts.
+fn union_surface(soup: &TriMesh) -> TriMesh {
+    let opts = CageOptions::default()
+        .with_homeomorphic(false)
+        .with_resolution(128);
+    cage(soup, &opts).unwrap().mesh
+}
+
+/// What `cagegen fit MESH` does without `--cage`, on a shape built here: a 700-vertex cage
+/// of the shape's genus, then one Loop level, which must come within `bound` (max-norm, the
+/// longest side 2).
+fn fit_built_shape(name: &str, soup: TriMesh, genus: i64, bound: f64) {
+    let mesh = union_surface(&soup);
+    assert_eq!(
+        cagegen::facts(&mesh).genus,
+        Some(genus),
+        "{name}: the union"
+    );
+    let c = cage(&mesh, &CageOptions::default().with_target_vertices(700)).unwrap();
+    assert!(c.report.check.valid, "{name}: cage");
+    assert_eq!(
+        cagegen::facts(&c.mesh).genus,
+        Some(genus),
+        "{name}: cage genus"
+    );
+    let control = ControlMesh::Triangles {
+        positions: c.mesh.positions.clone(),
+        triangles: c.mesh.triangles.clone(),
+    };
+    let r = fit(&mesh, &control, &FitOptions::default()).unwrap();
+    check_fit(name, &mesh, &r);
+    assert!(r.max_error < bound, "{name}: max error {}", r.max_error);
+}
+
+/// About two minutes: run with `cargo test --release --test subdiv -- --ignored`.
+#[test]
+#[ignore]
+fn fits_a_long_necked_quadruped() {
+    fit_built_shape("quadruped", common::long_necked_quadruped(), 0, 1e-2);
+}
+
+#[test]
+#[ignore]
+fn fits_a_jug_with_two_handles() {
+    fit_built_shape("jug", common::jug_with_two_handles(), 2, 1e-2);
+}

@@ -323,3 +323,50 @@ pub fn sphere_with_handles(k: usize, big: f64, small: f64) -> TriMesh {
     }
     m
 }
+
+/// `m` moved by `f`, point by point (an affine map keeps it outward when its determinant is
+/// positive).
+pub fn mapped(m: &TriMesh, f: impl Fn([f64; 3]) -> [f64; 3]) -> TriMesh {
+    TriMesh::new(
+        m.positions.iter().map(|&p| f(p)).collect(),
+        m.triangles.clone(),
+    )
+}
+
+/// An ellipsoid about `c` with semi-axes `r`, turned by `tilt` radians about the y axis
+/// (from x toward z), outward.
+pub fn ellipsoid(c: [f64; 3], r: [f64; 3], tilt: f64, rings: usize) -> TriMesh {
+    let (s, co) = tilt.sin_cos();
+    mapped(&sphere([0.0; 3], 1.0, rings), |p| {
+        let [x, y, z] = [p[0] * r[0], p[1] * r[1], p[2] * r[2]];
+        [c[0] + co * x - s * z, c[1] + y, c[2] + s * x + co * z]
+    })
+}
+
+/// Every mesh of `parts` as one (overlapping, so the union is what a cage sees).
+pub fn union_of(parts: &[TriMesh]) -> TriMesh {
+    parts.iter().fold(TriMesh::default(), |m, p| concat(&m, p))
+}
+
+/// A long-necked quadruped, 2.5 long and 2.5 high, genus 0: a body, four legs 0.16 thick,
+/// a neck 1.5 long rising at 50 degrees, and a head, as overlapping ellipsoids.
+pub fn long_necked_quadruped() -> TriMesh {
+    let mut parts = vec![ellipsoid([0.0, 0.0, 1.0], [1.0, 0.35, 0.35], 0.0, 32)];
+    for (x, y) in [(0.7, 0.2), (0.7, -0.2), (-0.7, 0.2), (-0.7, -0.2)] {
+        parts.push(ellipsoid([x, y, 0.5], [0.08, 0.08, 0.55], 0.0, 24));
+    }
+    let tilt = 50f64.to_radians();
+    parts.push(ellipsoid([1.3, 0.0, 1.55], [0.75, 0.1, 0.1], tilt, 32));
+    parts.push(ellipsoid([1.85, 0.0, 2.15], [0.28, 0.11, 0.11], 0.0, 24));
+    union_of(&parts)
+}
+
+/// A jug with two handles, genus 2: a body of radius 1 (1.3 high) and two rings of radius
+/// 0.55 and thickness 0.16 standing in the xz plane on either side, half sunk into it.
+pub fn jug_with_two_handles() -> TriMesh {
+    let body = ellipsoid([0.0; 3], [1.0, 1.0, 1.3], 0.0, 40);
+    // The torus about z, stood up about x (y -> z, z -> -y keeps the orientation) and moved.
+    let ring = torus(0.55, 0.08, 64, 16);
+    let handle = |cx: f64| mapped(&ring, move |p| [p[0] + cx, -p[2], p[1] + 0.1]);
+    union_of(&[body, handle(1.05), handle(-1.05)])
+}
