@@ -856,6 +856,29 @@ impl<'a> State<'a> {
     /// flips done. The volume may rise a little; the tightening that follows takes it back.
     fn shape_flips(&mut self) -> usize {
         let cos_flat = SHAPE_FLAT.to_radians().cos();
+        self.flip_edges(|st, f, a, b| st.try_shape_flip(f, a, b, cos_flat))
+    }
+
+    /// The shape flip of edge (`a`, `b`) of face `f` ([`State::shape_flips`]).
+    fn try_shape_flip(&mut self, f: u32, a: u32, b: u32, cos_flat: f64) -> bool {
+        let Ok(fl) = self.cage.flip(f, a, b) else {
+            return false;
+        };
+        let (before, after) = self.flip_shapes(&fl);
+        if self.flip_cos(&fl) < cos_flat
+            || after < before + SHAPE_GAIN
+            || self.cage.try_flip(&fl).is_err()
+        {
+            return false;
+        }
+        self.forget_face(fl.f);
+        self.forget_face(fl.g);
+        true
+    }
+
+    /// Offers each edge (`a`, `b`) of each live face `f`, in order, to `flip_at(self, f, a, b)`,
+    /// going on to the next face once one flips; returns the flips done.
+    fn flip_edges(&mut self, mut flip_at: impl FnMut(&mut Self, u32, u32, u32) -> bool) -> usize {
         let mut flips = 0;
         for f in 0..self.cage.triangles().len() {
             if !self.cage.face_alive(f) {
@@ -863,16 +886,7 @@ impl<'a> State<'a> {
             }
             for k in 0..3 {
                 let t = self.cage.triangles()[f];
-                let Ok(fl) = self.cage.flip(f as u32, t[k], t[(k + 1) % 3]) else {
-                    continue;
-                };
-                let (before, after) = self.flip_shapes(&fl);
-                if self.flip_cos(&fl) < cos_flat || after < before + SHAPE_GAIN {
-                    continue;
-                }
-                if self.cage.try_flip(&fl).is_ok() {
-                    self.forget_face(fl.f);
-                    self.forget_face(fl.g);
+                if flip_at(self, f as u32, t[k], t[(k + 1) % 3]) {
                     flips += 1;
                     break;
                 }
@@ -911,29 +925,18 @@ impl<'a> State<'a> {
     /// The edges tried are those with an end in `active`; the ends of a flipped edge and its
     /// two opposite vertices are marked in `touched`.
     fn flip_pass(&mut self, active: &[bool], touched: &mut [bool]) -> usize {
-        let mut flips = 0;
-        for f in 0..self.cage.triangles().len() {
-            if !self.cage.face_alive(f) {
-                continue;
-            }
-            for k in 0..3 {
-                let t = self.cage.triangles()[f];
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                if a < b
-                    && (active[a as usize] || active[b as usize])
-                    && self.try_flip(f as u32, a, b)
-                {
-                    flips += 1;
-                    for x in self.cage.triangles()[f] {
-                        touched[x as usize] = true;
-                    }
-                    touched[a as usize] = true;
-                    touched[b as usize] = true;
-                    break;
+        self.flip_edges(|st, f, a, b| {
+            let flipped =
+                a < b && (active[a as usize] || active[b as usize]) && st.try_flip(f, a, b);
+            if flipped {
+                for x in st.cage.triangles()[f as usize] {
+                    touched[x as usize] = true;
                 }
+                touched[a as usize] = true;
+                touched[b as usize] = true;
             }
-        }
-        flips
+            flipped
+        })
     }
 
     /// Flips edge (`a`, `b`) of face `f` when that lowers the volume, makes no sliver in the

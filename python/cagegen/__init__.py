@@ -379,8 +379,9 @@ def check(
     vertices: Any, faces: Any, cage_vertices: Any, cage_faces: Any, *, margin: float = 0.0
 ) -> dict[str, Any]:
     """Checks a cage against a mesh exactly; returns the checker's report (the JSON of
-    ``cagegen check --json``): ``cage`` and ``mesh`` facts, ``enclosure``, ``tightness``,
-    ``valid`` and ``failures`` (each a dict with a ``kind``). ``margin`` is an absolute smallest gap (0: only no contact)."""
+    ``cagegen check --json``): ``cage`` and ``mesh`` facts (``cage["shape"]``: the share of
+    triangles under 10 degrees, the median and the least smallest angle), ``enclosure``,
+    ``tightness``, ``valid`` and ``failures`` (each a dict with a ``kind``). ``margin`` is an absolute smallest gap (0: only no contact)."""
     m = _mesh(vertices, faces)
     c = _mesh(cage_vertices, cage_faces, "cage_")
     g = _float("margin", margin) or 0.0
