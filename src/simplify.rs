@@ -31,9 +31,9 @@
 //! Hildreth's method), and the steps are applied one vertex at a time; single-vertex moves stop
 //! as soon as every face around a vertex touches, where a joint step still turns faces about
 //! their contacts. Shape rounds: relaxation and tightening again, now refusing the flips that
-//! make a triangle under 10 degrees, since the descent leaves long triangles behind (Nested
-//! Cages' triangles, the yardstick, are nearly all above 10 degrees). Refinement: the collapse order never looks at the farthest distance from the
-//! mesh, which is what the Hausdorff distance measures, so last come rounds that split an edge
+//! make a triangle under 10 degrees, since the descent leaves long triangles behind.
+//! Refinement: the collapse order never looks at the farthest distance from the mesh, which is
+//! what the Hausdorff distance measures, so last come rounds that split an edge
 //! of the face farthest from the mesh, pull the new vertex in, and collapse the cheapest edge
 //! elsewhere with the reach set to the farthest distance so far (so no collapse puts a point
 //! farther out); the cage of the smallest farthest distance is kept.
@@ -135,14 +135,15 @@ const REFINE_PER: usize = 4;
 const REFINE_PATIENCE: usize = 12;
 
 /// Weight of the squared edge length in the collapse cost. With the shape rules below, 0.2 was
-/// tighter and better shaped than 0.05 on the Kitten, torus and fandisk at 250 vertices and the
+/// tighter than 0.05 on the torus, the fandisk (1.038 against 1.050) and the Kitten at 250 and
+/// 1000 vertices, 0.002 looser on the elephant, and a little worse shaped on the fandisk and the
 /// Kitten at 1000 (BENCHMARKS.md, session 9); 1.0 was looser on the fandisk.
 const EDGE_WEIGHT: f64 = 0.2;
 
 /// In the last rounds of the polish ([`SHAPE_ROUNDS`]), a volume-lowering flip may not make a
 /// triangle whose smallest angle is under this many degrees, unless one of the two it replaces
 /// already was. Held from the start of the polish, the rule left fewer slivers but cost the
-/// elephant 0.003 of volume ratio at 250 vertices (1.109 against 1.104).
+/// elephant 0.005 of volume ratio at 250 vertices (1.109 against 1.104).
 const FLIP_SMALLEST_ANGLE: f64 = 10.0;
 
 /// Rounds of relaxation and tightening after the descent, under [`FLIP_SMALLEST_ANGLE`]: the
