@@ -865,11 +865,12 @@ impl<'a> State<'a> {
         let Ok(fl) = self.cage.flip(f, a, b) else {
             return false;
         };
+        // The normals first: they rule out most edges, and cost less than the six angles.
+        if self.flip_cos(&fl) < cos_flat {
+            return false;
+        }
         let (before, after) = self.flip_shapes(&fl);
-        if self.flip_cos(&fl) < cos_flat
-            || after < before + SHAPE_GAIN
-            || self.cage.try_flip(&fl).is_err()
-        {
+        if after < before + SHAPE_GAIN || self.cage.try_flip(&fl).is_err() {
             return false;
         }
         self.forget_face(fl.f);

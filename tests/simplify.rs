@@ -78,33 +78,46 @@ fn impossible_targets_are_clear_errors() {
     }
 }
 
-/// At about 500 faces the cages match or beat what Nested Cages (Sacht et al. 2015) reaches on
-/// the same meshes (volume ratios 1.04, 1.05, 1.06, 1.11 and 1.13; Hausdorff distances within
-/// 0.8-2.9% of the box diagonal): the volume ratio within 0.005 of it or below, and the
-/// Hausdorff distance, cage to mesh, within 1.2-2.1% of the diagonal. Before the joint descent,
-/// the slower reach and the finer start (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to
-/// 6%) none of these bounds held. The check that measures them is run independently of the
-/// pipeline's own.
-/// A shared mesh and its homeomorphic 250-vertex cage, made once for the tests of this file
-/// that share it.
-fn at_250(file: &str) -> Option<&'static (cagegen::TriMesh, cagegen::Cage)> {
-    static MADE: std::sync::Mutex<Vec<(String, &'static (cagegen::TriMesh, cagegen::Cage))>> =
+/// A shared mesh, its homeomorphic 250-vertex cage, and the public checker's report on it at
+/// the pipeline's margin (run apart from the pipeline's own check), made once for the tests of
+/// this file that share them.
+struct At250 {
+    mesh: TriMesh,
+    cage: Cage,
+    report: CheckReport,
+}
+
+fn at_250(file: &str) -> Option<&'static At250> {
+    static MADE: std::sync::Mutex<Vec<(String, &'static At250)>> =
         std::sync::Mutex::new(Vec::new());
     let dir = common::shared_meshes()?;
     let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((_, c)) = made.iter().find(|(f, _)| f == file) {
-        return Some(*c);
+    if let Some((_, m)) = made.iter().find(|(f, _)| f == file) {
+        return Some(*m);
     }
     let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
     let opts = CageOptions::default()
         .with_homeomorphic(true)
         .with_target_vertices(250);
-    let c = cage(&mesh, &opts).unwrap();
-    let leaked: &'static (cagegen::TriMesh, cagegen::Cage) = Box::leak(Box::new((mesh, c)));
+    let cage = cagegen::cage(&mesh, &opts).unwrap();
+    let report = check(
+        &mesh,
+        &cage.mesh,
+        &CheckOptions::default()
+            .with_margin(cage.report.margin)
+            .with_hull(false),
+    );
+    let leaked: &'static At250 = Box::leak(Box::new(At250 { mesh, cage, report }));
     made.push((file.to_string(), leaked));
     Some(leaked)
 }
 
+/// At about 500 faces the cages match or beat what Nested Cages (Sacht et al. 2015) reaches on
+/// the same meshes (volume ratios 1.04, 1.05, 1.06, 1.11 and 1.13; Hausdorff distances within
+/// 0.8-2.9% of the box diagonal): the volume ratio within 0.005 of it or below, and the
+/// Hausdorff distance, cage to mesh, within 1.2-2.1% of the diagonal. Before the joint descent,
+/// the slower reach and the finer start (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to
+/// 6%) none of these bounds held.
 #[test]
 fn cages_of_500_faces_are_tight() {
     for (file, volume_ratio, hausdorff) in [
@@ -114,18 +127,11 @@ fn cages_of_500_faces_are_tight() {
         ("elephant.obj", 1.106, 0.021),
         ("horse.ply", 1.123, 0.018),
     ] {
-        let Some((mesh, c)) = at_250(file) else {
+        let Some(m) = at_250(file) else {
             return;
         };
-        let r = check(
-            mesh,
-            &c.mesh,
-            &CheckOptions::default()
-                .with_margin(c.report.margin)
-                .with_hull(false),
-        );
-        assert!(r.valid, "{file}: {:?}", r.failures);
-        let t = r.tightness;
+        assert!(m.report.valid, "{file}: {:?}", m.report.failures);
+        let t = &m.report.tightness;
         let ratio = t.volume_ratio.unwrap();
         assert!(ratio <= volume_ratio, "{file}: volume ratio {ratio}");
         assert!(
@@ -149,12 +155,10 @@ fn cages_of_500_faces_are_well_shaped() {
         ("elephant.obj", 0.03, 30.5),
         ("horse.ply", 0.13, 26.5),
     ] {
-        let Some((mesh, c)) = at_250(file) else {
+        let Some(m) = at_250(file) else {
             return;
         };
-        let s = check(mesh, &c.mesh, &CheckOptions::default().with_hull(false))
-            .cage
-            .shape;
+        let s = m.report.cage.shape;
         assert!(s.under_10_degrees <= under_10, "{file}: {s:?}");
         assert!(s.median_smallest_angle >= median, "{file}: {s:?}");
     }
@@ -165,7 +169,7 @@ fn cages_of_500_faces_are_well_shaped() {
 /// close it down to a thin prism around the axis.
 #[test]
 fn the_torus_cage_keeps_its_tunnel_open() {
-    let Some((mesh, c)) = at_250("torus.STL") else {
+    let Some(At250 { mesh, cage: c, .. }) = at_250("torus.STL") else {
         return;
     };
     assert!(c.report.check.valid);

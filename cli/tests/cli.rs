@@ -186,6 +186,12 @@ fn check_exit_codes_follow_the_verdict() {
     let o = run(&["check", mesh.to_str().unwrap(), mesh.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(text(&o).contains("INVALID"));
+    // Its triangles are half squares: 45 degrees at their smallest.
+    assert!(
+        text(&o).contains("triangles: 0.0% with a smallest angle under 10 degrees, median smallest angle 45.0, smallest 45.00"),
+        "{}",
+        text(&o)
+    );
     let cage = d.join("cage.off");
     let o = run(&[
         "cage",
