@@ -578,7 +578,8 @@ impl<'a> State<'a> {
     /// `p`, measured at the new vertex, the faces' centroids and the midpoints of their new
     /// edges: `None` when it does, else the first of those points out of reach.
     fn out_of_reach(&self, col: &Collapse, p: DVec3) -> Option<DVec3> {
-        let near = |x: DVec3| self.index.within(x, self.reach);
+        let mut hint = None;
+        let mut near = |x: DVec3| self.index.within(x, self.reach, &mut hint);
         if !near(p) {
             return Some(p);
         }
@@ -705,13 +706,10 @@ impl<'a> State<'a> {
         }
         // Refused by the tests alone, a wider reach changes nothing until the neighbourhood
         // does; else not before it takes in the nearest of the points that were out of it.
+        let mut hint = None;
         let needed = far
             .iter()
-            .map(|&x| {
-                self.index
-                    .closest_point(x)
-                    .map_or(f64::INFINITY, |(_, d)| d * (1.0 - 1e-12))
-            })
+            .map(|&x| self.index.distance_with_hint(x, &mut hint) * (1.0 - 1e-12))
             .fold(f64::INFINITY, f64::min);
         self.refused.insert(
             (u as u32, v as u32),

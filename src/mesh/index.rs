@@ -187,13 +187,29 @@ impl MeshIndex {
     }
 
     /// Whether some mesh face comes within `r` of `p` (closed). Cheaper than
-    /// [`MeshIndex::closest_point`]: the search stops at the first face found.
-    pub(crate) fn within(&self, p: DVec3, r: f64) -> bool {
+    /// [`MeshIndex::closest_point`]: the search stops at the first face found. `hint` is
+    /// tried first (points asked about together are near each other, and so is what is
+    /// within reach of them) and left holding the face found, if any.
+    pub(crate) fn within(&self, p: DVec3, r: f64, hint: &mut Option<u32>) -> bool {
         let r2 = r * r;
-        !self.bvh.visit(
+        if hint.is_some_and(|h| point_triangle_distance2(p, &self.tris[h as usize]) <= r2) {
+            return true;
+        }
+        let mut found = None;
+        let none = self.bvh.visit(
             |b| b.distance_squared(p) <= r2,
-            |i| point_triangle_distance2(p, &self.tris[i as usize]) > r2,
-        )
+            |i| {
+                let near = point_triangle_distance2(p, &self.tris[i as usize]) <= r2;
+                if near {
+                    found = Some(i);
+                }
+                !near
+            },
+        );
+        if found.is_some() {
+            *hint = found;
+        }
+        !none
     }
 
     /// Distance from `p` to the mesh and the nearest point.
