@@ -106,6 +106,7 @@ mod geom;
 mod guard;
 mod hull;
 mod mesh;
+mod offset;
 mod pipeline;
 mod repair;
 mod simplify;

@@ -14,6 +14,7 @@ use crate::genus::{
 };
 use crate::mesh::MeshIndex;
 use crate::mesh::{facts, MeshFacts, TriMesh};
+use crate::offset::offset_cage;
 use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
 use crate::simplify::{simplify, SimplifyError, SimplifyStats};
 use crate::smooth::{smooth, SmoothOptions, SmoothStats};
@@ -422,6 +423,9 @@ pub enum Stage {
     Extract,
     /// Genus comparison.
     Topology,
+    /// The mesh pushed out along its normals, tried as a target's start ([`Stage::name`]
+    /// "offset").
+    Offset,
     /// The constrained curvature flow.
     Smooth,
     /// Edge collapses, tightening and descent toward a target.
@@ -440,6 +444,7 @@ impl Stage {
             Stage::Repair => "repair",
             Stage::Extract => "extract",
             Stage::Topology => "topology",
+            Stage::Offset => "offset",
             Stage::Smooth => "smooth",
             Stage::Simplify => "simplify",
             Stage::Check => "check",
@@ -491,6 +496,8 @@ pub struct Timings {
     pub repair_vertices: f64,
     /// Topology comparison.
     pub topology: f64,
+    /// The offset start's validity checks (zero when it was not tried).
+    pub offset: f64,
     /// Smoothing.
     pub smooth: f64,
     /// Simplification to the target.
@@ -575,6 +582,10 @@ pub struct SimplifyReport {
     pub target_vertices: usize,
     /// Vertices of the fine cage the simplification started from.
     pub start_vertices: usize,
+    /// How far the mesh was pushed out along its vertex normals when the simplification
+    /// started from the mesh itself (the offset start, for a closed manifold mesh with fewer
+    /// vertices than the fine voxel cage); `None` when it started from the voxel cage.
+    pub offset: Option<f64>,
     /// The collapses and the tightening.
     pub stats: SimplifyStats,
 }
@@ -772,9 +783,26 @@ fn vertices_of(t: Target) -> usize {
 /// 60 and 5.42 at 80, and the kitten and the horse were looser at 120 than at 80.
 const FINE_FACTOR: f64 = 100.0;
 
+/// The offset start is tried only for a mesh with at least this many times the largest
+/// target's vertices: the collapses need room (the Kitten's 1,850 vertices gave a tighter
+/// 1000-vertex cage than its voxel start of 27k, 1.024 against 1.036).
+const OFFSET_ROOM: f64 = 1.5;
+
+/// Distances the offset start tries, in voxel edges of the target's resolution, first to
+/// last: a longer one folds at more concave creases (the fandisk's and the fertility's at
+/// 0.6, the elephant's at 1), a shorter one leaves the collapses less room. Starting at 0.6
+/// was no tighter at 1000 vertices (BENCHMARKS.md).
+const OFFSET_DISTANCES: [f64; 2] = [0.3, 0.15];
+
 /// Highest resolution a target's fine start takes: beyond it a start costs more than it gains
 /// (a 1000-vertex horse from resolution 96 takes half a minute).
 const FINE_MAX_RESOLUTION: usize = 96;
+
+/// The resolution whose voxel cage has [`FINE_FACTOR`] times `target` vertices (a voxel cage
+/// has about `3 n^2`), before the clamp to [`FINE_MAX_RESOLUTION`].
+fn fine_resolution(target: usize) -> usize {
+    (FINE_FACTOR * target as f64 / 3.0).sqrt().ceil() as usize
+}
 
 /// One run of the pipeline: the prepared mesh, the options, and what has been measured so far.
 struct Run<'a> {
@@ -938,6 +966,15 @@ impl<'a> Run<'a> {
         // (A sparse factor is no resolution asked for: its grid, like the automatic one, may move.)
         let asked = matches!(opts.resolution, Resolution::Voxels(_));
         let descend = opts.homeomorphic && wants_target && !asked;
+        match self.offset_start() {
+            Ok(Some(cages)) => return Ok(cages),
+            // Too tight a start for the target: the voxel route has room.
+            Ok(None)
+            | Err(Error::Simplify {
+                source: SimplifyError::Stuck { .. },
+            }) => {}
+            Err(e) => return Err(e),
+        }
         self.require_coarse_solid()?;
         let mut start = first;
         let mut ceiling = self.ceiling.0.max(start);
@@ -966,6 +1003,74 @@ impl<'a> Run<'a> {
         }
     }
 
+    /// A target's cages simplified from the mesh pushed out along its vertex normals
+    /// ([`crate::offset`]): tried when the mesh is closed and manifold, the resolution is the
+    /// target's and capped ([`FINE_MAX_RESOLUTION`]: the voxel start then has fewer than
+    /// [`FINE_FACTOR`] times the target's vertices), and the mesh has fewer vertices than that
+    /// resolution's voxel cage (about `3 n^2`) yet [`OFFSET_ROOM`] times the largest target.
+    /// The margin is the voxel route's. `None` when it is not tried or no offset is a valid
+    /// cage.
+    ///
+    /// Measured at 250 vertices, where the voxel start is not capped, the offset start was
+    /// three times faster but looser or worse shaped on the torus, the Kitten and the
+    /// elephant (elephant 1.107-1.111 against 1.104; the fandisk gained, 1.026 against 1.039);
+    /// at 1000 it was tighter and better shaped on the Kitten, the torus and the fertility.
+    fn offset_start(&mut self) -> Result<Option<Vec<Cage>>, Error> {
+        let (opts, input) = (self.opts, &self.input);
+        let largest = largest_target(opts);
+        let closed = input.watertight && input.manifold && input.oriented;
+        if !opts.homeomorphic
+            || largest == 0
+            || !closed
+            || !matches!(opts.resolution, Resolution::Auto)
+        {
+            return Ok(None);
+        }
+        let n = self.first_resolution();
+        if fine_resolution(largest) <= FINE_MAX_RESOLUTION {
+            return Ok(None);
+        }
+        let v = input.referenced_vertices as f64;
+        if v > 3.0 * (n * n) as f64 || v < OFFSET_ROOM * largest as f64 {
+            return Ok(None);
+        }
+        let clock = Instant::now();
+        self.resolution = n;
+        self.stage(Stage::Offset)?;
+        let (grid, margin) = self.grid(n)?;
+        let distances = OFFSET_DISTANCES.map(|d| d * grid.voxel);
+        let found = offset_cage(self.mesh, &self.index, &self.input, margin, &distances);
+        self.tm.offset = clock.elapsed().as_secs_f64();
+        let Some(o) = found else {
+            return Ok(None);
+        };
+        let clock = Instant::now();
+        let cage_mesh = TriMesh::new(
+            o.positions.iter().map(|p| p.to_array()).collect(),
+            o.triangles.clone(),
+        );
+        let topology = compare_topology(&cage_mesh, &self.index, &self.required);
+        let matches = topology.iter().all(|c| c.matches);
+        self.tm.topology += clock.elapsed().as_secs_f64();
+        if !matches {
+            return Ok(None);
+        }
+        let at = Attempt {
+            resolution: n,
+            grid,
+            surface: QuadSurface::default(),
+            positions: o.positions,
+            triangles: o.triangles,
+            voxels: VoxelCounts::default(),
+            attached: 0,
+            split: 0,
+            topology,
+            matches,
+            offset: Some(o.distance),
+        };
+        self.finish(at).map(Some)
+    }
+
     /// The resolution asked for, or the one the targets need.
     fn first_resolution(&self) -> usize {
         match self.opts.resolution {
@@ -975,11 +1080,7 @@ impl<'a> Run<'a> {
             }
             Resolution::Auto => match largest_target(self.opts) {
                 0 => DEFAULT_RESOLUTION,
-                t => {
-                    // A voxel cage has about 3 n^2 vertices; start well above the target.
-                    let n = (FINE_FACTOR * t as f64 / 3.0).sqrt().ceil() as usize;
-                    n.clamp(DEFAULT_RESOLUTION, FINE_MAX_RESOLUTION)
-                }
+                t => fine_resolution(t).clamp(DEFAULT_RESOLUTION, FINE_MAX_RESOLUTION),
             },
         }
     }
@@ -1107,6 +1208,7 @@ impl<'a> Run<'a> {
             split,
             topology,
             matches,
+            offset: None,
         })
     }
 
@@ -1139,12 +1241,17 @@ impl<'a> Run<'a> {
     fn finish(&mut self, mut at: Attempt) -> Result<Vec<Cage>, Error> {
         let opts = self.opts;
         let clock = Instant::now();
-        self.stage(Stage::Smooth)?;
         let sopts = SmoothOptions::for_voxel(at.grid.voxel, opts.margin)
             .with_iterations(opts.smooth_iterations)
             .with_step(opts.smooth_step);
         let margin = sopts.margin;
-        let smoothing = smooth(&mut at.positions, &at.triangles, &self.index, &sopts);
+        // The offset start is the mesh's own surface: nothing to smooth.
+        let smoothing = if at.offset.is_some() {
+            SmoothStats::default()
+        } else {
+            self.stage(Stage::Smooth)?;
+            smooth(&mut at.positions, &at.triangles, &self.index, &sopts)
+        };
         self.tm.smooth = clock.elapsed().as_secs_f64();
 
         let targets = self.vertex_targets(&at)?;
@@ -1164,6 +1271,7 @@ impl<'a> Run<'a> {
             stats.map(|stats| SimplifyReport {
                 target_vertices: target,
                 start_vertices,
+                offset: at.offset,
                 stats,
             })
         };
@@ -1294,7 +1402,7 @@ impl<'a> Run<'a> {
             input: self.input.clone(),
             options: opts.clone(),
             resolutions_tried: self.tried.clone(),
-            resolution: *self.tried.last().unwrap_or(&0),
+            resolution: at.resolution,
             grid: at.grid.dims,
             voxel_size: at.grid.voxel,
             margin,
@@ -1366,4 +1474,7 @@ struct Attempt {
     split: usize,
     topology: Vec<ComponentTopology>,
     matches: bool,
+    /// The distance of the offset start, when this is the mesh pushed out rather than a
+    /// voxel cage.
+    offset: Option<f64>,
 }

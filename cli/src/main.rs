@@ -457,12 +457,17 @@ fn summary_line(input: &Path, r: &cagegen::CageReport) -> String {
         .iter()
         .map(|c| c.cage_genus.map_or("?".into(), |g| g.to_string()))
         .collect();
+    // A target's cage starts from the voxel cage at a resolution, or from the mesh itself.
+    let start = match r.simplification.as_ref().and_then(|s| s.offset) {
+        Some(_) => "from the mesh offset".to_string(),
+        None => format!("resolution {}", r.resolution),
+    };
     format!(
-        "{}: {} cage vertices, {} faces, resolution {}, genus [{}]{}, {}, {:.2} s",
+        "{}: {} cage vertices, {} faces, {}, genus [{}]{}, {}, {:.2} s",
         input.display(),
         r.cage_vertices,
         r.cage_faces,
-        r.resolution,
+        start,
         genus.join(","),
         topology_note(r),
         if r.check.valid { "VALID" } else { "INVALID" },

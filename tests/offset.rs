@@ -1,0 +1,100 @@
+//! The offset start (issue 15): a target above what the capped voxel start serves well
+//! simplifies the closed mesh itself, pushed out along its vertex normals, when that is a
+//! valid cage; otherwise the voxel route runs as before.
+
+mod common;
+use cagegen::{cage, check, facts, Cage, CageOptions, CheckOptions, CheckReport, TriMesh};
+
+fn checked(mesh: &TriMesh, c: &Cage) -> CheckReport {
+    let opts = CheckOptions::default()
+        .with_margin(c.report.margin)
+        .with_hull(false);
+    check(mesh, &c.mesh, &opts)
+}
+
+fn start_offset(c: &Cage) -> Option<f64> {
+    c.report.simplification.as_ref().expect("a target").offset
+}
+
+#[test]
+fn a_large_target_on_a_closed_mesh_starts_from_its_offset_and_is_tighter() {
+    let torus = common::torus(2.0, 0.7, 72, 36);
+    let opts = CageOptions::default().with_target_vertices(300);
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .expect("pool")
+    };
+    let c = pool(3).install(|| cage(&torus, &opts)).unwrap();
+    let one = pool(1).install(|| cage(&torus, &opts)).unwrap();
+    assert_eq!(c.mesh, one.mesh, "the cage depends on the thread count");
+    let d = start_offset(&c).expect("the offset start");
+    assert!(d > c.report.margin && d < c.report.voxel_size, "{d}");
+    let s = c.report.simplification.as_ref().unwrap();
+    assert_eq!(s.start_vertices, torus.positions.len());
+    assert!(
+        c.report.resolutions_tried.is_empty(),
+        "no voxel grid was made"
+    );
+    assert_eq!(c.mesh.positions.len(), 300);
+    let r = checked(&torus, &c);
+    assert!(r.valid, "{:?}", r.failures);
+    assert_eq!(facts(&c.mesh).genus, Some(1));
+    assert!(c.report.topology_matches);
+    // The voxel route, asked for by naming the same resolution, has the same margin and is
+    // looser.
+    let voxel = cage(&torus, &opts.clone().with_resolution(c.report.resolution)).unwrap();
+    assert_eq!(start_offset(&voxel), None);
+    assert_eq!(voxel.report.margin, c.report.margin);
+    let v = checked(&torus, &voxel);
+    assert!(v.valid, "{:?}", v.failures);
+    let (ours, theirs) = (r.tightness.volume_ratio, v.tightness.volume_ratio);
+    assert!(ours < theirs, "offset {ours:?}, voxel {theirs:?}");
+}
+
+#[test]
+fn a_mesh_whose_offset_meets_itself_takes_the_voxel_route() {
+    // Two closed spheres through each other: each part is manifold, their offsets cross.
+    let a = common::sphere([0.0; 3], 1.0, 24);
+    let b = common::sphere([1.2, 0.0, 0.0], 1.0, 24);
+    let m = common::concat(&a, &b);
+    let f = facts(&m);
+    assert!(f.watertight && f.manifold && f.oriented, "eligible: {f:?}");
+    let c = cage(&m, &CageOptions::default().with_target_vertices(300)).unwrap();
+    assert_eq!(start_offset(&c), None);
+    assert!(!c.report.resolutions_tried.is_empty());
+    assert_eq!(c.mesh.positions.len(), 300);
+    let r = checked(&m, &c);
+    assert!(r.valid, "{:?}", r.failures);
+    assert!(c.report.seconds.offset > 0.0, "the offset was tried");
+}
+
+/// At 1000 vertices (about 2000 faces), the offset start's cages, with bounds the voxel start's
+/// cages of 59dedfe fail (Kitten 1.036 / 0.87 % / 4.9 % / 32.2 degrees, fandisk 1.028 / 0.80 %
+/// / 7.8 % / 30.8). Nested Cages at 2000 faces: Kitten 1.015 / 0.76 % / 0.4 % / 44.6, fandisk
+/// 1.019 / 0.38 %. Bounds: volume ratio, Hausdorff (of the diagonal), share under 10 degrees,
+/// median smallest angle.
+#[test]
+fn cages_of_2000_faces_from_the_offset_are_tight_and_well_shaped() {
+    let Some(dir) = common::shared_meshes() else {
+        return;
+    };
+    for (file, volume, hausdorff, under_10, median) in [
+        ("Kitten.off", 1.027, 0.0095, 0.02, 39.0),
+        ("fandisk.obj", 1.021, 0.004, 0.025, 32.0),
+    ] {
+        let mesh = cagegen::io::read_mesh(&dir.join(file)).expect(file);
+        let c = cage(&mesh, &CageOptions::default().with_target_vertices(1000)).unwrap();
+        assert!(start_offset(&c).is_some(), "{file}: the offset start");
+        assert_eq!(c.mesh.positions.len(), 1000);
+        assert_eq!(facts(&c.mesh).genus, facts(&mesh).genus, "{file}");
+        let r = checked(&mesh, &c);
+        assert!(r.valid, "{file}: {:?}", r.failures);
+        let (t, s) = (&r.tightness, r.cage.shape);
+        assert!(t.volume_ratio.unwrap() <= volume, "{file}: {t:?}");
+        assert!(t.hausdorff <= hausdorff, "{file}: {t:?}");
+        assert!(s.under_10_degrees <= under_10, "{file}: {s:?}");
+        assert!(s.median_smallest_angle >= median, "{file}: {s:?}");
+    }
+}
