@@ -3,7 +3,7 @@
 //! triangles per level).
 //!
 //! `cargo bench --bench pipeline` runs the standard set; `-- --quick` a small one; `-- --targets`
-//! the README's 250-vertex cages alone; `-- --mesh FILE --resolution N [--subdivide K] [--runs R]`
+//! the README's 250-vertex cages and the offset start's 1000-vertex ones alone; `-- --mesh FILE --resolution N [--subdivide K] [--runs R]`
 //! or `-- --mesh FILE --target N [--runs R]` one configuration. Each configuration runs in a
 //! child process so its peak memory (VmHWM) is its own. Times are medians over the runs.
 
@@ -192,8 +192,12 @@ fn target_child(mesh_path: &Path, target: usize, runs: usize) {
     }
     let r = last.unwrap();
     let t = r.check.tightness;
+    let start = match r.simplification.as_ref().and_then(|s| s.offset) {
+        Some(_) => "offset",
+        None => "voxels",
+    };
     println!(
-        "TARGET mesh={} triangles={} target={target} cage_vertices={} valid={} volume_ratio={:.4} hausdorff={:.4} median_seconds={:.2} median_simplify={:.2} median_cpu_seconds={:.2} peak_mb={:.0}",
+        "TARGET mesh={} triangles={} target={target} start={start} cage_vertices={} valid={} volume_ratio={:.4} hausdorff={:.4} median_seconds={:.2} median_simplify={:.2} median_cpu_seconds={:.2} peak_mb={:.0}",
         mesh_path.file_name().unwrap().to_string_lossy(),
         mesh.triangles.len(),
         r.cage_vertices,
@@ -285,6 +289,18 @@ fn main() {
             let mesh = dir.join(m);
             let args = ["--target", "250", "--runs", "3"];
             run_child(&exe, &mesh, &args, &format!("{m} at 250 vertices"));
+        }
+        // At 1000 vertices, the meshes the offset start serves.
+        for m in [
+            "torus.STL",
+            "fandisk.obj",
+            "Kitten.off",
+            "fertility.off",
+            "elephant.obj",
+        ] {
+            let mesh = dir.join(m);
+            let args = ["--target", "1000", "--runs", "3"];
+            run_child(&exe, &mesh, &args, &format!("{m} at 1000 vertices"));
         }
         if targets_only {
             return;
