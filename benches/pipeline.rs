@@ -277,30 +277,37 @@ fn main() {
     let targets_only = args.iter().any(|a| a == "--targets");
     let mut configs: Vec<(String, usize, usize, usize)> = Vec::new();
     let exe = std::env::current_exe().unwrap();
-    // Target mode: the five meshes of the README's tightness table at 250 vertices.
+    // Target mode: the five meshes of the README's tightness table at 250 vertices, and at
+    // 1000 the meshes the offset start serves.
     if !quick {
-        for m in [
-            "torus.STL",
-            "fandisk.obj",
-            "Kitten.off",
-            "elephant.obj",
-            "horse.ply",
-        ] {
-            let mesh = dir.join(m);
-            let args = ["--target", "250", "--runs", "3"];
-            run_child(&exe, &mesh, &args, &format!("{m} at 250 vertices"));
-        }
-        // At 1000 vertices, the meshes the offset start serves.
-        for m in [
-            "torus.STL",
-            "fandisk.obj",
-            "Kitten.off",
-            "fertility.off",
-            "elephant.obj",
-        ] {
-            let mesh = dir.join(m);
-            let args = ["--target", "1000", "--runs", "3"];
-            run_child(&exe, &mesh, &args, &format!("{m} at 1000 vertices"));
+        let sets: [(&str, [&str; 5]); 2] = [
+            (
+                "250",
+                [
+                    "torus.STL",
+                    "fandisk.obj",
+                    "Kitten.off",
+                    "elephant.obj",
+                    "horse.ply",
+                ],
+            ),
+            (
+                "1000",
+                [
+                    "torus.STL",
+                    "fandisk.obj",
+                    "Kitten.off",
+                    "fertility.off",
+                    "elephant.obj",
+                ],
+            ),
+        ];
+        for (target, meshes) in sets {
+            for m in meshes {
+                let args = ["--target", target, "--runs", "3"];
+                let what = format!("{m} at {target} vertices");
+                run_child(&exe, &dir.join(m), &args, &what);
+            }
         }
         if targets_only {
             return;

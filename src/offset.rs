@@ -104,28 +104,7 @@ mod tests {
 
     /// An axis-aligned box as a closed, outward triangle mesh.
     fn cube(h: f64) -> TriMesh {
-        let p: Vec<[f64; 3]> = (0..8)
-            .map(|i| {
-                [
-                    (i & 1) as f64 * h,
-                    (i >> 1 & 1) as f64 * h,
-                    (i >> 2) as f64 * h,
-                ]
-            })
-            .collect();
-        let q = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        let t = q
-            .iter()
-            .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
-            .collect();
-        TriMesh::new(p, t)
+        crate::tests::common::cuboid([0.0; 3], [h; 3])
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! tests in `tests/` name the public API.
 
 #[path = "../../tests/common/mod.rs"]
-mod common;
+pub(crate) mod common;
 mod hull;
 mod kernel;
 mod predicates_prop;
