@@ -7,12 +7,13 @@
 //! the mesh inside), on the mesh's referenced vertices renumbered, or `None`.
 //!
 //! Not in the paper, which always starts from the voxel cage (sections 3.1-3.4). A small mesh
-//! has fewer vertices than the fine voxel cage a target needs (the Kitten 1,850 against
-//! 19,162), and its own faces are better planes for the collapses than a voxel staircase; the
-//! offset has the mesh's genus by construction. Nested Cages (Sacht et al. 2015) starts from
-//! the mesh too, decimated, and flows it outward. A vertex-normal offset folds where the mesh
-//! is concave at a scale below the distance (the elephant at 0.5 voxel, the elk at any
-//! distance, since the elk meets itself), and the checker refuses it: the pipeline then takes
+//! has fewer vertices than the fine voxel cage a large target needs (the Kitten has 1,850; the
+//! voxel start for 1000 vertices has tens of thousands), and its own faces are better planes
+//! for the collapses than a voxel staircase; the offset has the mesh's genus by construction.
+//! Nested Cages (Sacht et al. 2015) starts from the mesh too, decimated, and flows it outward.
+//! A vertex-normal offset folds where the mesh is concave at a scale below the distance (the
+//! fandisk and the fertility at 0.6 voxel, the elephant at 1), and crosses itself where the
+//! mesh does (the elk at any distance); the checker refuses it, and the pipeline then takes
 //! the voxel route.
 
 use crate::check::{check_prepared, CheckOptions};
