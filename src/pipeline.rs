@@ -804,6 +804,26 @@ fn fine_resolution(target: usize) -> usize {
     (FINE_FACTOR * target as f64 / 3.0).sqrt().ceil() as usize
 }
 
+/// Whether [`Run::offset_start`] is tried for a mesh with facts `input`: a closed, manifold,
+/// oriented mesh, the genus search on, the resolution automatic, a largest target whose fine
+/// start is capped at [`FINE_MAX_RESOLUTION`], and the mesh's vertices between
+/// [`OFFSET_ROOM`] times that target and the capped start's (about `3 n^2`).
+fn offset_start_applies(opts: &CageOptions, input: &MeshFacts) -> bool {
+    let largest = largest_target(opts);
+    let closed = input.watertight && input.manifold && input.oriented;
+    if !opts.homeomorphic
+        || largest == 0
+        || !closed
+        || !matches!(opts.resolution, Resolution::Auto)
+        || fine_resolution(largest) <= FINE_MAX_RESOLUTION
+    {
+        return false;
+    }
+    let n = FINE_MAX_RESOLUTION as f64;
+    let v = input.referenced_vertices as f64;
+    v <= 3.0 * n * n && v >= OFFSET_ROOM * largest as f64
+}
+
 /// One run of the pipeline: the prepared mesh, the options, and what has been measured so far.
 struct Run<'a> {
     mesh: &'a TriMesh,
@@ -1016,24 +1036,10 @@ impl<'a> Run<'a> {
     /// elephant (elephant 1.107-1.111 against 1.104; the fandisk gained, 1.026 against 1.039);
     /// at 1000 it was tighter and better shaped on the Kitten, the torus and the fertility.
     fn offset_start(&mut self) -> Result<Option<Vec<Cage>>, Error> {
-        let (opts, input) = (self.opts, &self.input);
-        let largest = largest_target(opts);
-        let closed = input.watertight && input.manifold && input.oriented;
-        if !opts.homeomorphic
-            || largest == 0
-            || !closed
-            || !matches!(opts.resolution, Resolution::Auto)
-        {
+        if !offset_start_applies(self.opts, &self.input) {
             return Ok(None);
         }
         let n = self.first_resolution();
-        if fine_resolution(largest) <= FINE_MAX_RESOLUTION {
-            return Ok(None);
-        }
-        let v = input.referenced_vertices as f64;
-        if v > 3.0 * (n * n) as f64 || v < OFFSET_ROOM * largest as f64 {
-            return Ok(None);
-        }
         let clock = Instant::now();
         self.resolution = n;
         self.stage(Stage::Offset)?;
@@ -1477,4 +1483,38 @@ struct Attempt {
     /// The distance of the offset start, when this is the mesh pushed out rather than a
     /// voxel cage.
     offset: Option<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tests::common;
+
+    fn applies(mesh: &TriMesh, opts: &CageOptions) -> bool {
+        offset_start_applies(opts, &facts(mesh))
+    }
+
+    #[test]
+    fn the_offset_start_is_tried_only_where_the_voxel_start_is_capped_and_the_mesh_fits() {
+        let torus = common::torus(2.0, 0.7, 72, 36);
+        assert_eq!(torus.positions.len(), 2592);
+        let at = |t: usize| CageOptions::default().with_target_vertices(t);
+        // 250 vertices: the voxel start has its full hundred per target vertex.
+        assert!(!applies(&torus, &at(250)));
+        assert!(applies(&torus, &at(300)));
+        // Fewer than 1.5 mesh vertices per target vertex: no room for the collapses.
+        assert!(applies(&torus, &at(1700)));
+        assert!(!applies(&torus, &at(1800)));
+        // A resolution asked for, or the plain voxel cage, keep the voxel route.
+        assert!(!applies(&torus, &at(300).with_resolution(96)));
+        assert!(!applies(&torus, &at(300).with_homeomorphic(false)));
+        assert!(!applies(&torus, &CageOptions::default()));
+        // More vertices than the capped voxel start (3 * 96^2 = 27,648).
+        let dense = common::torus(2.0, 0.7, 200, 150);
+        assert!(!applies(&dense, &at(1000)));
+        // An open mesh.
+        let mut open = torus.clone();
+        open.triangles.pop();
+        assert!(!applies(&open, &at(300)));
+    }
 }
