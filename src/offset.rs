@@ -17,13 +17,14 @@
 //! the voxel route.
 
 use crate::check::{check_prepared, CheckOptions};
-use crate::mesh::{MeshFacts, MeshIndex, TriMesh};
+use crate::mesh::{area_vertex_normals, MeshFacts, MeshIndex, TriMesh};
 use glam::DVec3;
 
-/// The offset cage and the distance it was pushed out by.
+/// The offset cage (as checked, and its positions for the simplification) and the distance it
+/// was pushed out by.
 pub(crate) struct Offset {
+    pub(crate) mesh: TriMesh,
     pub(crate) positions: Vec<DVec3>,
-    pub(crate) triangles: Vec<[u32; 3]>,
     pub(crate) distance: f64,
 }
 
@@ -56,9 +57,9 @@ pub(crate) fn offset_cage(
         );
         check_prepared(mesh, index, Some(facts), &cage, &opts)
             .valid
-            .then(|| Offset {
+            .then_some(Offset {
+                mesh: cage,
                 positions,
-                triangles: triangles.clone(),
                 distance: d,
             })
     })
@@ -87,15 +88,8 @@ fn referenced(mesh: &TriMesh) -> (Vec<DVec3>, Vec<[u32; 3]>) {
 
 /// Unit area-weighted vertex normals; `None` when one vanishes.
 fn vertex_normals(positions: &[DVec3], triangles: &[[u32; 3]]) -> Option<Vec<DVec3>> {
-    let mut n = vec![DVec3::ZERO; positions.len()];
-    for t in triangles {
-        let [a, b, c] = t.map(|i| positions[i as usize]);
-        let cross = (b - a).cross(c - a);
-        for &i in t {
-            n[i as usize] += cross;
-        }
-    }
-    n.iter().map(|v| v.try_normalize()).collect()
+    let n = area_vertex_normals(positions.len(), triangles, |v| positions[v as usize]);
+    n.iter().all(|v| *v != DVec3::ZERO).then_some(n)
 }
 
 #[cfg(test)]
@@ -114,12 +108,8 @@ mod tests {
         let (index, facts) = MeshIndex::with_facts(&m);
         let o = offset_cage(&m, &index, &facts, 0.01, &[0.1, 0.05]).expect("an offset");
         assert_eq!(o.distance, 0.1);
-        assert_eq!((o.positions.len(), o.triangles.len()), (8, 12));
-        let cage = TriMesh::new(
-            o.positions.iter().map(|p| p.to_array()).collect(),
-            o.triangles,
-        );
-        assert!(cage.signed_volume() > 1.0);
+        assert_eq!((o.positions.len(), o.mesh.triangles.len()), (8, 12));
+        assert!(o.mesh.signed_volume() > 1.0);
     }
 
     #[test]

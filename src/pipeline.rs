@@ -1051,11 +1051,7 @@ impl<'a> Run<'a> {
             return Ok(None);
         };
         let clock = Instant::now();
-        let cage_mesh = TriMesh::new(
-            o.positions.iter().map(|p| p.to_array()).collect(),
-            o.triangles.clone(),
-        );
-        let topology = compare_topology(&cage_mesh, &self.index, &self.required);
+        let topology = compare_topology(&o.mesh, &self.index, &self.required);
         let matches = topology.iter().all(|c| c.matches);
         self.tm.topology += clock.elapsed().as_secs_f64();
         if !matches {
@@ -1066,7 +1062,7 @@ impl<'a> Run<'a> {
             grid,
             surface: QuadSurface::default(),
             positions: o.positions,
-            triangles: o.triangles,
+            triangles: o.mesh.triangles,
             voxels: VoxelCounts::default(),
             attached: 0,
             split: 0,

@@ -676,20 +676,12 @@ fn check_mesh(m: &TriMesh, role: Role) -> Result<Option<(DVec3, DVec3)>, RenderE
     Ok(bounds)
 }
 
-/// Area-weighted vertex normals (unit, or zero where all incident faces are degenerate), in the
-/// triangles' own winding.
+/// Area-weighted vertex normals in the frame's normalized coordinates
+/// ([`crate::mesh::area_vertex_normals`]).
 fn vertex_normals(mesh: &TriMesh, frame: &Frame) -> Vec<DVec3> {
-    let mut acc = vec![DVec3::ZERO; mesh.positions.len()];
-    for t in &mesh.triangles {
-        let [a, b, c] = t.map(|v| frame.norm(mesh.positions[v as usize]));
-        // |cross| is twice the area, so summing it weights by area.
-        let n = (b - a).cross(c - a);
-        for &v in t {
-            acc[v as usize] += n;
-        }
-    }
-    acc.par_iter_mut().for_each(|n| *n = n.normalize_or_zero());
-    acc
+    crate::mesh::area_vertex_normals(mesh.positions.len(), &mesh.triangles, |v| {
+        frame.norm(mesh.positions[v as usize])
+    })
 }
 
 /// Undirected edges of a triangle list, each once, sorted; zero-length index pairs dropped.

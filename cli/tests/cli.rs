@@ -1,6 +1,8 @@
 //! The command line on bad and awkward input: a clear error naming the file (exit 2) or a
 //! valid cage, never a panic, never a partial or overwritten file.
 
+#[path = "../../tests/common/mod.rs"]
+mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -421,4 +423,35 @@ fn nested_cages_hold_each_other() {
         serde_json::from_slice(&std::fs::read(d.join("r-20.json")).unwrap()).unwrap();
     assert_eq!(r["nesting"]["finer_vertices"], 60);
     assert_eq!(r["nesting"]["valid"], true);
+}
+
+/// A target above the capped voxel start on a closed mesh starts from the mesh offset, and the
+/// summary line and the report say so.
+#[test]
+fn the_summary_names_the_offset_start() {
+    let d = scratch("offset");
+    let mesh = d.join("torus.obj");
+    let torus = common::torus(2.0, 0.7, 72, 36);
+    let faces = cagegen::io::Faces::Triangles(&torus.triangles);
+    cagegen::io::write_mesh(&mesh, &torus.positions, faces).unwrap();
+    let (out, report) = (d.join("cage.obj"), d.join("r.json"));
+    let o = run(&[
+        "cage",
+        mesh.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--target-vertices",
+        "300",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("300 cage vertices"), "{t}");
+    assert!(t.contains("from the mesh offset"), "{t}");
+    assert!(t.contains("genus [1] (matches), VALID"), "{t}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert!(r["simplification"]["offset"]
+        .as_f64()
+        .is_some_and(|x| x > 0.0));
 }

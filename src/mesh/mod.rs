@@ -163,6 +163,29 @@ pub struct EdgeUse {
     pub forward: u32,
 }
 
+/// Area-weighted vertex normals of `triangles` over `n` vertices whose positions `position`
+/// gives: unit, or zero where every incident face is degenerate (or none is), in the
+/// triangles' own winding. |cross| is twice a face's area, so summing the cross products
+/// weights by area.
+pub(crate) fn area_vertex_normals(
+    n: usize,
+    triangles: &[[u32; 3]],
+    position: impl Fn(u32) -> DVec3,
+) -> Vec<DVec3> {
+    let mut acc = vec![DVec3::ZERO; n];
+    for t in triangles {
+        let [a, b, c] = t.map(&position);
+        let cross = (b - a).cross(c - a);
+        for &v in t {
+            acc[v as usize] += cross;
+        }
+    }
+    for v in &mut acc {
+        *v = v.normalize_or_zero();
+    }
+    acc
+}
+
 /// All undirected edges of the faces, each once, sorted by `(a, b)`. Faces that repeat a vertex
 /// index are skipped. Linear time: a counting sort on the smaller endpoint, then a small sort
 /// per vertex.
