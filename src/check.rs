@@ -532,9 +532,16 @@ fn hull_volume(mesh: &TriMesh) -> Option<f64> {
 
 /// Face pairs of `cage` that meet beyond a shared edge or vertex: the count and a few examples.
 pub(crate) fn self_intersections(cage: &TriMesh, tris: &[Tri]) -> (usize, Vec<[u32; 2]>) {
+    let found = self_intersecting_pairs(cage, tris);
+    let n = found.len();
+    (n, found.into_iter().take(10).collect())
+}
+
+/// Every face pair of `cage` that meets beyond a shared edge or vertex, in face order.
+pub(crate) fn self_intersecting_pairs(cage: &TriMesh, tris: &[Tri]) -> Vec<[u32; 2]> {
     let boxes: Vec<Aabb> = tris.iter().map(tri_aabb).collect();
     let bvh = Bvh::build(&boxes);
-    let found: Vec<[u32; 2]> = (0..tris.len())
+    (0..tris.len())
         .into_par_iter()
         .flat_map_iter(|t| {
             let mut hits = Vec::new();
@@ -546,9 +553,7 @@ pub(crate) fn self_intersections(cage: &TriMesh, tris: &[Tri]) -> (usize, Vec<[u
             });
             hits
         })
-        .collect();
-    let n = found.len();
-    (n, found.into_iter().take(10).collect())
+        .collect()
 }
 
 /// Whether faces `t` and `u` of a cage meet other than along what they share.

@@ -12,12 +12,18 @@
 //! for the collapses than a voxel staircase; the offset has the mesh's genus by construction.
 //! Nested Cages (Sacht et al. 2015) starts from the mesh too, decimated, and flows it outward.
 //! A vertex-normal offset folds where the mesh is concave at a scale below the distance (the
-//! fandisk and the fertility at 0.6 voxel, the elephant at 1), and crosses itself where the
+//! fandisk and the fertility at 0.6 voxel, the elephant at 1), and where a few slivers give
+//! neighbouring vertices normals far apart (the rocker arm crosses itself at 9 face pairs at
+//! any distance). So where the offset crosses itself, the normals of the crossing faces'
+//! vertices and their neighbours are averaged with their neighbours', a few rounds, before the
+//! exact check (the rocker arm is then valid after one round). It also crosses itself where the
 //! mesh does (the elk at any distance); the checker refuses it, and the pipeline then takes
 //! the voxel route.
 
-use crate::check::{check_prepared, CheckOptions};
-use crate::mesh::{area_vertex_normals, MeshFacts, MeshIndex, TriMesh};
+use crate::check::{check_prepared, self_intersecting_pairs, CheckOptions};
+use crate::mesh::{
+    angle_vertex_normals, area_vertex_normals, edges, MeshFacts, MeshIndex, TriMesh,
+};
 use glam::DVec3;
 
 /// The offset cage (as checked, and its positions for the simplification) and the distance it
@@ -28,8 +34,18 @@ pub(crate) struct Offset {
     pub(crate) distance: f64,
 }
 
-/// The first of `distances` at which `mesh` pushed out along its area-weighted vertex normals
-/// is a valid cage with `margin`, or `None` (also when a vertex has no normal).
+/// Rounds of normal smoothing where an offset crosses itself, at each distance, before it is
+/// given up. One round unfolds the rocker arm's slivers; crossings the mesh makes itself (the
+/// elk) stay whatever the normals.
+const UNFOLD_ROUNDS: usize = 3;
+
+/// The first of `distances` at which `mesh` pushed out along its vertex normals (smoothed where
+/// the offset crosses itself) is a valid cage with `margin`, or `None`. At each distance the
+/// area-weighted normals come first, then the angle-weighted ones: the two agree on most
+/// meshes, but on slivers the area weights tilt a normal so far that mesh faces end within the
+/// margin (the rocker arm), while at 1000 vertices the area-weighted start gave the Kitten the
+/// lower Hausdorff distance (0.84 % of the diagonal against 0.95 %). A field in which some
+/// vertex has no normal is skipped.
 pub(crate) fn offset_cage(
     mesh: &TriMesh,
     index: &MeshIndex,
@@ -38,23 +54,19 @@ pub(crate) fn offset_cage(
     distances: &[f64],
 ) -> Option<Offset> {
     let (base, triangles) = referenced(mesh);
-    let normals = vertex_normals(&base, &triangles)?;
+    let fields: Vec<Vec<DVec3>> = [area_vertex_normals, angle_vertex_normals]
+        .iter()
+        .filter_map(|normals| unit_normals(normals(base.len(), &triangles, |v| base[v as usize])))
+        .collect();
+    let ring = neighbours(base.len(), &triangles);
     // Only the verdict is wanted: few distance samples, no hull.
     let opts = CheckOptions {
         margin,
         samples: 64,
         hull: false,
     };
-    distances.iter().find_map(|&d| {
-        let positions: Vec<DVec3> = base
-            .iter()
-            .zip(&normals)
-            .map(|(&p, &n)| p + n * d)
-            .collect();
-        let cage = TriMesh::new(
-            positions.iter().map(|p| p.to_array()).collect(),
-            triangles.clone(),
-        );
+    let valid = |d: f64, normals: &Vec<DVec3>| {
+        let (positions, cage) = unfolded(&base, &triangles, normals.clone(), &ring, d)?;
         check_prepared(mesh, index, Some(facts), &cage, &opts)
             .valid
             .then_some(Offset {
@@ -62,7 +74,99 @@ pub(crate) fn offset_cage(
                 positions,
                 distance: d,
             })
-    })
+    };
+    distances
+        .iter()
+        .find_map(|&d| fields.iter().find_map(|normals| valid(d, normals)))
+}
+
+/// `base` pushed out by `d` along `normals`, smoothed at the crossings until the offset does
+/// not cross itself (at most [`UNFOLD_ROUNDS`] rounds): its positions and the cage, or `None`.
+fn unfolded(
+    base: &[DVec3],
+    triangles: &[[u32; 3]],
+    mut normals: Vec<DVec3>,
+    ring: &Neighbours,
+    d: f64,
+) -> Option<(Vec<DVec3>, TriMesh)> {
+    for round in 0..=UNFOLD_ROUNDS {
+        let positions: Vec<DVec3> = base
+            .iter()
+            .zip(&normals)
+            .map(|(&p, &n)| p + n * d)
+            .collect();
+        let cage = TriMesh::new(
+            positions.iter().map(|p| p.to_array()).collect(),
+            triangles.to_vec(),
+        );
+        let tris: Vec<_> = (0..triangles.len()).map(|t| cage.tri(t)).collect();
+        let crossing = self_intersecting_pairs(&cage, &tris);
+        if crossing.is_empty() {
+            return Some((positions, cage));
+        }
+        if round == UNFOLD_ROUNDS {
+            break;
+        }
+        let mut at = vec![false; base.len()];
+        for t in crossing.iter().flatten() {
+            for &v in &triangles[*t as usize] {
+                at[v as usize] = true;
+                for &u in ring.of(v) {
+                    at[u as usize] = true;
+                }
+            }
+        }
+        normals = smoothed(normals, ring, &at);
+    }
+    None
+}
+
+/// `normals` with each vertex marked in `at`, in order, replaced by the mean of its own and its
+/// neighbours' as they are by then (unit; unchanged where that mean vanishes).
+fn smoothed(mut normals: Vec<DVec3>, ring: &Neighbours, at: &[bool]) -> Vec<DVec3> {
+    for v in (0..normals.len()).filter(|&v| at[v]) {
+        let sum: DVec3 = ring.of(v as u32).iter().map(|&u| normals[u as usize]).sum();
+        let n = (sum + normals[v]).normalize_or_zero();
+        if n != DVec3::ZERO {
+            normals[v] = n;
+        }
+    }
+    normals
+}
+
+/// Each vertex's neighbours along the edges, in one flat list.
+struct Neighbours {
+    start: Vec<usize>,
+    list: Vec<u32>,
+}
+
+impl Neighbours {
+    fn of(&self, v: u32) -> &[u32] {
+        &self.list[self.start[v as usize]..self.start[v as usize + 1]]
+    }
+}
+
+/// The neighbours of the `n` vertices of `triangles`.
+fn neighbours(n: usize, triangles: &[[u32; 3]]) -> Neighbours {
+    let mesh = TriMesh::new(vec![[0.0; 3]; n], triangles.to_vec());
+    let edges = edges(&mesh);
+    let mut start = vec![0usize; n + 1];
+    for e in &edges {
+        start[e.a as usize + 1] += 1;
+        start[e.b as usize + 1] += 1;
+    }
+    for v in 0..n {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start.clone();
+    let mut list = vec![0u32; start[n]];
+    for e in &edges {
+        for (from, to) in [(e.a, e.b), (e.b, e.a)] {
+            list[fill[from as usize]] = to;
+            fill[from as usize] += 1;
+        }
+    }
+    Neighbours { start, list }
 }
 
 /// The mesh's referenced vertices and its triangles renumbered onto them.
@@ -86,10 +190,9 @@ fn referenced(mesh: &TriMesh) -> (Vec<DVec3>, Vec<[u32; 3]>) {
     (positions, triangles)
 }
 
-/// Unit area-weighted vertex normals; `None` when one vanishes.
-fn vertex_normals(positions: &[DVec3], triangles: &[[u32; 3]]) -> Option<Vec<DVec3>> {
-    let n = area_vertex_normals(positions.len(), triangles, |v| positions[v as usize]);
-    n.iter().all(|v| *v != DVec3::ZERO).then_some(n)
+/// `normals` when every vertex has one.
+fn unit_normals(normals: Vec<DVec3>) -> Option<Vec<DVec3>> {
+    normals.iter().all(|v| *v != DVec3::ZERO).then_some(normals)
 }
 
 #[cfg(test)]
@@ -119,6 +222,66 @@ mod tests {
         // Every corner ends the distance from where it was on the mesh, so nearer than the
         // margin: the shorter distance is refused too.
         assert!(offset_cage(&m, &index, &facts, 0.2, &[0.1, 0.05]).is_none());
+    }
+
+    #[test]
+    fn two_crossed_normals_are_smoothed_until_the_offset_no_longer_crosses_itself() {
+        let m = crate::tests::common::icosphere(2, 1.0, [0.0; 3]);
+        let (base, triangles) = referenced(&m);
+        let mut normals: Vec<DVec3> = base.iter().map(|p| p.normalize()).collect();
+        // The normals at the ends of one edge turned toward each other (as a sliver between
+        // them may turn them): pushed out by more than the edge is long, the two ends swap
+        // sides and their faces fold through each other.
+        let [a, b] = [triangles[0][0] as usize, triangles[0][1] as usize];
+        let along = (base[b] - base[a]).normalize();
+        normals[a] = (normals[a] + along).normalize();
+        normals[b] = (normals[b] - along).normalize();
+        let ring = neighbours(base.len(), &triangles);
+        let plain = TriMesh::new(
+            base.iter()
+                .zip(&normals)
+                .map(|(&p, &n)| (p + n * 0.4).to_array())
+                .collect(),
+            triangles.clone(),
+        );
+        let tris: Vec<_> = (0..triangles.len()).map(|t| plain.tri(t)).collect();
+        assert!(!self_intersecting_pairs(&plain, &tris).is_empty());
+        let (positions, cage) = unfolded(&base, &triangles, normals, &ring, 0.4).expect("unfolded");
+        let tris: Vec<_> = (0..triangles.len()).map(|t| cage.tri(t)).collect();
+        assert!(self_intersecting_pairs(&cage, &tris).is_empty());
+        // Only the crossing faces' vertices and their neighbours moved.
+        let moved = positions
+            .iter()
+            .zip(&plain.positions)
+            .filter(|(p, q)| p.to_array() != **q)
+            .count();
+        assert!(moved > 0 && moved < 40, "{moved} of {}", positions.len());
+    }
+
+    #[test]
+    fn the_rocker_arms_slivers_are_unfolded_into_a_valid_cage() {
+        let Some(dir) = crate::tests::common::shared_meshes() else {
+            return;
+        };
+        let m = crate::io::read_mesh(&dir.join("rocker-arm.obj")).unwrap();
+        let (index, facts) = MeshIndex::with_facts(&m);
+        // About the pipeline's figures at 1000 vertices: a voxel of 1/96 of the longest side,
+        // a margin of a twentieth of it, 0.3 voxel out.
+        let voxel = (index.bounds.max - index.bounds.min).max_element() / 96.0;
+        let (margin, d) = (voxel / 20.0, 0.3 * voxel);
+        let (base, triangles) = referenced(&m);
+        let area = area_vertex_normals(base.len(), &triangles, |v| base[v as usize]);
+        let plain = TriMesh::new(
+            base.iter()
+                .zip(&area)
+                .map(|(&p, &n)| (p + n * d).to_array())
+                .collect(),
+            triangles.clone(),
+        );
+        let tris: Vec<_> = (0..triangles.len()).map(|t| plain.tri(t)).collect();
+        assert!(!self_intersecting_pairs(&plain, &tris).is_empty());
+        let o = offset_cage(&m, &index, &facts, margin, &[d]).expect("a valid offset");
+        assert_eq!(o.distance, d);
     }
 
     #[test]

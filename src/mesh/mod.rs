@@ -186,6 +186,32 @@ pub(crate) fn area_vertex_normals(
     acc
 }
 
+/// Angle-weighted vertex normals (Thürmer and Wüthrich 1998) of `triangles` over `n` vertices:
+/// each face's unit normal weighted by its angle at the vertex, so a sliver's weight is its
+/// small angle there, not its area's share, and a fine strip of faces counts no more than one
+/// face over the same angle. Unit, or zero where no incident face has a normal.
+pub(crate) fn angle_vertex_normals(
+    n: usize,
+    triangles: &[[u32; 3]],
+    position: impl Fn(u32) -> DVec3,
+) -> Vec<DVec3> {
+    let mut acc = vec![DVec3::ZERO; n];
+    for t in triangles {
+        let p = t.map(&position);
+        let normal = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+        for k in 0..3 {
+            let angle = (p[(k + 1) % 3] - p[k]).angle_between(p[(k + 2) % 3] - p[k]);
+            if angle.is_finite() {
+                acc[t[k] as usize] += normal * angle;
+            }
+        }
+    }
+    for v in &mut acc {
+        *v = v.normalize_or_zero();
+    }
+    acc
+}
+
 /// All undirected edges of the faces, each once, sorted by `(a, b)`. Faces that repeat a vertex
 /// index are skipped. Linear time: a counting sort on the smaller endpoint, then a small sort
 /// per vertex.
