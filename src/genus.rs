@@ -3,7 +3,7 @@
 //! **In:** the mesh's parts (their facts, and one point inside each from the mesh index) and a
 //! candidate cage. **Out:** per cage component, its genus against the genus required of the
 //! mesh parts it holds ([`ComponentTopology`]), and, for the run report, which of the mesh's
-//! tunnels the cage closes and why ([`TunnelReport`]).
+//! tunnels the cage closes and why ([`TunnelReport`]; `crate::tunnels` finds where each is).
 //!
 //! The paper (Section 3.6) raises the resolution until the cage has the mesh's genus. Two
 //! departures (docs/METHOD.md, section 7):
@@ -18,6 +18,7 @@
 
 use crate::geom::winding::WindingIndex;
 use crate::mesh::{face_components, facts, MeshFacts, MeshIndex, TriMesh};
+use crate::tunnels::LocatedTunnel;
 use serde::{Deserialize, Serialize};
 
 /// Where the genus a cage component must have comes from.
@@ -269,6 +270,10 @@ pub struct TunnelReport {
     /// Cage components that close some of the mesh's tunnels: those tunnels are narrower than
     /// `ceiling_width` (or shut by the mesh's own self-intersections).
     pub closed: Vec<ClosedTunnels>,
+    /// The closed tunnels found one by one where the voxel solid bridges two facing walls of
+    /// the mesh, with where and how wide (`crate::tunnels`). Their counts add up to at most the
+    /// `closed` counts; a tunnel whose bridge is not found is only in `closed`.
+    pub located: Vec<LocatedTunnel>,
     /// Handles of the cage that the mesh does not have.
     pub extra_handles: i64,
 }

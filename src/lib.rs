@@ -111,6 +111,7 @@ mod pipeline;
 mod repair;
 mod simplify;
 mod smooth;
+mod tunnels;
 mod voxel;
 
 #[cfg(test)]
@@ -134,6 +135,7 @@ pub use pipeline::{
     ProgressFn, Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_MIN_TUNNEL,
     DEFAULT_RESOLUTION, MAX_VOXELS,
 };
+pub use tunnels::LocatedTunnel;
 
 /// The pipeline's stages, to be run one by one (the order [`cage`] runs them in), with their
 /// options and outputs. Each stage's module documentation in the source says what goes in, what

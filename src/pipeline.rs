@@ -18,6 +18,7 @@ use crate::offset::offset_cage;
 use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
 use crate::simplify::{simplify, SimplifyError, SimplifyStats};
 use crate::smooth::{smooth, SmoothOptions, SmoothStats};
+use crate::tunnels::{locate_closed_tunnels, LocatedTunnel};
 use crate::voxel::{mark_features, resolution_from_sparse_factor, Grid, VoxelCounts};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -843,6 +844,8 @@ struct Run<'a> {
     ceiling: (usize, Limit),
     /// A voxel cage made before the search (the coarse solid), for the search to reuse.
     pending: Option<Attempt>,
+    /// The closed tunnels located at a resolution, for the reports of its targets.
+    located: Option<(usize, Vec<LocatedTunnel>)>,
 }
 
 /// Tells `progress` where the run is; `Err(Cancelled)` when it asks to stop.
@@ -915,6 +918,7 @@ impl<'a> Run<'a> {
             required,
             ceiling: (0, Limit::Plain),
             pending: None,
+            located: None,
         };
         run.ceiling = run.search_ceiling();
         Ok(run)
@@ -1338,11 +1342,12 @@ impl<'a> Run<'a> {
 
     /// What `cage` (made from `at`) does with the mesh's tunnels.
     fn tunnel_report(
-        &self,
+        &mut self,
         at: &Attempt,
         cage: &TriMesh,
         topology: &[ComponentTopology],
     ) -> TunnelReport {
+        let closed = closed_tunnels(cage, topology);
         let b = &self.index.bounds;
         let diagonal = (b.max - b.min).length();
         let finest = Grid::new(&self.frame, self.ceiling.0, 2.0 * self.opts.margin);
@@ -1353,9 +1358,29 @@ impl<'a> Run<'a> {
             opened_width: opening_width(at.grid.voxel, at.grid.dilation),
             ceiling: self.ceiling.0,
             limited_by: self.ceiling.1,
-            closed: closed_tunnels(cage, topology),
+            located: if closed.is_empty() || at.offset.is_some() {
+                Vec::new()
+            } else {
+                self.located_tunnels(at)
+            },
+            closed,
             extra_handles: Shortfall::of(topology).extra,
         }
+    }
+
+    /// The closed tunnels of `at`'s voxel solid, one by one, found once per resolution (the
+    /// targets of one run share their fine cage).
+    fn located_tunnels(&mut self, at: &Attempt) -> Vec<LocatedTunnel> {
+        if let Some((n, found)) = &self.located {
+            if *n == at.resolution {
+                return found.clone();
+            }
+        }
+        let clock = Instant::now();
+        let found = locate_closed_tunnels(self.mesh, &self.index, &self.frame, &at.grid);
+        self.tm.topology += clock.elapsed().as_secs_f64();
+        self.located = Some((at.resolution, found.clone()));
+        found
     }
 
     /// The cage with its report, once the exact checker has found it valid.
@@ -1389,7 +1414,6 @@ impl<'a> Run<'a> {
                 ),
             });
         }
-        self.tm.total = self.t_all.elapsed().as_secs_f64();
         let opts = self.opts;
         let cage_vertices = cage_mesh.positions.len();
         let keep_quads = opts.quads && target == 0;
@@ -1399,6 +1423,7 @@ impl<'a> Run<'a> {
             at.topology.clone()
         };
         let tunnels = self.tunnel_report(at, &cage_mesh, &topology);
+        self.tm.total = self.t_all.elapsed().as_secs_f64();
         let report = CageReport {
             sparse_factor: cage_vertices as f64 / self.input.referenced_vertices.max(1) as f64,
             input: self.input.clone(),

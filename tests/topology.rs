@@ -183,6 +183,44 @@ fn a_part_with_two_dozen_small_holes_gets_all_of_them() {
     assert_eq!(valid_genus(&plate, &t), 24);
 }
 
+/// Issue 18's 24-hole part with the search capped at resolution 128, where its cells are
+/// wider than the holes: the report says where each hole it closes is. Each located tunnel's
+/// walls lie in one hole, no hole twice, one unit wide (the holes' width), and nearly all the
+/// closed holes are found (21 of 22 when this was written).
+#[test]
+fn the_holes_a_capped_search_closes_are_located_one_by_one() {
+    let holes = common::spread_holes(100, 60, 24);
+    let plate = common::drilled_plate(100, 60, 5.0, &holes);
+    let c = cage(&plate, &CageOptions::default().with_max_resolution(128)).unwrap();
+    let t = &c.report.tunnels;
+    let closed: i64 = t.closed.iter().map(|c| c.count).sum();
+    assert!(closed > 10, "{t:?}");
+    let hole_of = |p: [f64; 3]| {
+        holes.iter().position(|&(x, y)| {
+            let (x, y) = (x as f64, y as f64);
+            (x..=x + 1.0).contains(&p[0]) && (y..=y + 1.0).contains(&p[1])
+        })
+    };
+    let mut found: Vec<usize> = t
+        .located
+        .iter()
+        .map(|l| {
+            let h = hole_of(l.bounds[0]).expect("walls in a hole");
+            assert_eq!(hole_of(l.bounds[1]), Some(h), "{l:?}");
+            assert_eq!((l.width, l.count), (1.0, 1), "{l:?}");
+            h
+        })
+        .collect();
+    found.sort_unstable();
+    found.dedup();
+    assert_eq!(found.len(), t.located.len(), "a hole found twice");
+    assert!(
+        10 * found.len() as i64 >= 9 * closed,
+        "{} of {closed} located",
+        found.len()
+    );
+}
+
 #[test]
 fn max_resolution_caps_the_search_and_the_report_says_so() {
     let plate = common::drilled_plate(30, 20, 2.0, &common::spread_holes(30, 20, 6));

@@ -515,6 +515,7 @@ fn topology_note(r: &cagegen::CageReport) -> String {
             100.0 * t.ceiling_width / t.diagonal
         );
         s += &format!(" left closed: {why}");
+        s += &located_note(t);
         parts.push(s);
     }
     if t.extra_handles > 0 {
@@ -524,6 +525,38 @@ fn topology_note(r: &cagegen::CageReport) -> String {
         ));
     }
     format!(" of [{}] ({})", want.join(","), parts.join("; "))
+}
+
+/// Where the closed tunnels found one by one are: " at (x, y, z) w wide, ..." for the first
+/// three (the centre of the walls found across each), and how many more; empty when none was.
+fn located_note(t: &cagegen::TunnelReport) -> String {
+    const SHOWN: usize = 3;
+    if t.located.is_empty() {
+        return String::new();
+    }
+    let at: Vec<String> = t
+        .located
+        .iter()
+        .take(SHOWN)
+        .map(|l| {
+            let c: Vec<String> = (0..3)
+                .map(|k| four_digits(0.5 * (l.bounds[0][k] + l.bounds[1][k])))
+                .collect();
+            let n = if l.count > 1 {
+                format!(", {} tunnels", l.count)
+            } else {
+                String::new()
+            };
+            format!("({}) {} wide{n}", c.join(", "), four_digits(l.width))
+        })
+        .collect();
+    let more = t.located.len().saturating_sub(SHOWN);
+    let rest = if more > 0 {
+        format!(" and {more} more")
+    } else {
+        String::new()
+    };
+    format!("; at {}{rest}", at.join(", "))
 }
 
 const MESH_EXTENSIONS: [&str; 4] = ["obj", "ply", "off", "stl"];

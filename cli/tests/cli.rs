@@ -455,3 +455,73 @@ fn the_summary_names_the_offset_start() {
         .as_f64()
         .is_some_and(|x| x > 0.0));
 }
+
+#[test]
+fn the_summary_says_where_the_closed_tunnels_are() {
+    let d = scratch("tunnels");
+    let mesh = d.join("plate.obj");
+    let holes = common::spread_holes(30, 20, 6);
+    let plate = common::drilled_plate(30, 20, 2.0, &holes);
+    let faces = cagegen::io::Faces::Triangles(&plate.triangles);
+    cagegen::io::write_mesh(&mesh, &plate.positions, faces).unwrap();
+    let (out, report) = (d.join("cage.obj"), d.join("r.json"));
+    let o = run(&[
+        "cage",
+        mesh.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--min-tunnel",
+        "0.1",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("6 tunnels narrower than"), "{t}");
+    // The hole (of the unit cells at x, y) that a point lies in.
+    let hole_of = |p: [f64; 3]| {
+        holes.iter().position(|&(x, y)| {
+            let (x, y) = (x as f64, y as f64);
+            (x..=x + 1.0).contains(&p[0]) && (y..=y + 1.0).contains(&p[1])
+        })
+    };
+    // The report: each hole once, its walls within it, one unit wide.
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let mut found: Vec<usize> = r["tunnels"]["located"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| {
+            let corner = |c: usize| [0, 1, 2].map(|k| l["bounds"][c][k].as_f64().unwrap());
+            let h = hole_of(corner(0)).expect("walls in a hole");
+            assert_eq!(hole_of(corner(1)), Some(h), "{l}");
+            assert_eq!(
+                (l["width"].as_f64(), l["count"].as_i64()),
+                (Some(1.0), Some(1))
+            );
+            h
+        })
+        .collect();
+    found.sort_unstable();
+    assert_eq!(found, [0, 1, 2, 3, 4, 5]);
+    // The summary line: the first three, each at a hole and one unit wide, and the rest
+    // counted.
+    let line = t
+        .lines()
+        .find(|l| l.contains("left closed"))
+        .expect("a summary");
+    let at = &line[line.find("; at ").expect("places") + 5..];
+    let places: Vec<[f64; 3]> = at
+        .split(" wide")
+        .filter(|p| p.contains('('))
+        .map(|p| {
+            let inner = &p[p.find('(').unwrap() + 1..p.find(')').unwrap()];
+            assert!(p.ends_with(") 1.000"), "{line}");
+            let v: Vec<f64> = inner.split(", ").map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect();
+    assert_eq!(places.len(), 3, "{line}");
+    assert!(places.iter().all(|&p| hole_of(p).is_some()), "{line}");
+    assert!(line.contains("and 3 more"), "{line}");
+}
