@@ -844,8 +844,9 @@ struct Run<'a> {
     ceiling: (usize, Limit),
     /// A voxel cage made before the search (the coarse solid), for the search to reuse.
     pending: Option<Attempt>,
-    /// The closed tunnels located at a resolution, for the reports of its targets.
-    located: Option<(usize, Vec<LocatedTunnel>)>,
+    /// The closed tunnels located at a resolution for a count closed, for the reports of its
+    /// targets.
+    located: Option<(usize, i64, Vec<LocatedTunnel>)>,
 }
 
 /// Tells `progress` where the run is; `Err(Cancelled)` when it asks to stop.
@@ -1361,7 +1362,7 @@ impl<'a> Run<'a> {
             located: if closed.is_empty() || at.offset.is_some() {
                 Vec::new()
             } else {
-                self.located_tunnels(at)
+                self.located_tunnels(at, closed.iter().map(|c| c.count).sum())
             },
             closed,
             extra_handles: Shortfall::of(topology).extra,
@@ -1370,16 +1371,16 @@ impl<'a> Run<'a> {
 
     /// The closed tunnels of `at`'s voxel solid, one by one, found once per resolution (the
     /// targets of one run share their fine cage).
-    fn located_tunnels(&mut self, at: &Attempt) -> Vec<LocatedTunnel> {
-        if let Some((n, found)) = &self.located {
-            if *n == at.resolution {
+    fn located_tunnels(&mut self, at: &Attempt, closed: i64) -> Vec<LocatedTunnel> {
+        if let Some((n, c, found)) = &self.located {
+            if (*n, *c) == (at.resolution, closed) {
                 return found.clone();
             }
         }
         let clock = Instant::now();
-        let found = locate_closed_tunnels(self.mesh, &self.index, &self.frame, &at.grid);
+        let found = locate_closed_tunnels(self.mesh, &self.index, &self.frame, &at.grid, closed);
         self.tm.topology += clock.elapsed().as_secs_f64();
-        self.located = Some((at.resolution, found.clone()));
+        self.located = Some((at.resolution, closed, found.clone()));
         found
     }
 

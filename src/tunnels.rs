@@ -24,9 +24,12 @@
 //! handles of a sphere, rings threaded through each other, at resolution 16), has no voxel
 //! that reaches both walls and is not found; a longer reach (1.2 to 2 cells) found them but
 //! its larger groups, taken out, also cut through the mesh's thin parts and counted 2 to 4
-//! times the tunnels closed. The count is the solid's, so a group on a mesh's thin parts may
-//! hold more than the cage closes (the fertility at resolution 16: one group of 2 where the
-//! cage closes 3).
+//! times the tunnels closed. The count is the solid's: a group may also cut through parts of
+//! the mesh thinner than a cell, and open more than the cage closes (the fertility at
+//! resolution 19: one group of 5 where the cage closes 1). Groups are taken in order while
+//! their counts fit in what the cage closes; one that does not fit is left out, and the
+//! component's box is then all the report says (the fertility at 19; at 16 one group of 2 of
+//! the 3 closed is reported).
 
 use crate::frame::Frame;
 use crate::geom::predicates::closest_point_triangle;
@@ -62,24 +65,31 @@ struct Gap {
 }
 
 /// The mesh's tunnels that the voxel solid of `mesh` on `grid` closes, in the order of their
-/// first voxel.
+/// first voxel, holding at most `closed` tunnels in all (what the cage closes): a group that
+/// would take the sum past it opens more in the solid than the cage closes (it cuts through
+/// the mesh's parts thinner than a cell too) and is left out.
 pub(crate) fn locate_closed_tunnels(
     mesh: &TriMesh,
     index: &MeshIndex,
     frame: &Frame,
     grid: &Grid,
+    closed: i64,
 ) -> Vec<LocatedTunnel> {
     // The same solid the voxel cage was extracted from.
     let mut field = mark_features(mesh, grid);
     field.flood_fill();
     attach_nonmanifold_edges(&mut field);
     let gaps = gap_voxels(&field, mesh, index, frame);
+    let mut left = closed;
     groups(grid, &gaps)
         .into_iter()
         .filter_map(|group| {
             let cells: Vec<usize> = group.iter().map(|&g| gaps[g].voxel).collect();
             let count = -euler_change(&field, &cells);
-            (count > 0).then(|| located(&gaps, &group, count))
+            (count > 0 && count <= left).then(|| {
+                left -= count;
+                located(&gaps, &group, count)
+            })
         })
         .collect()
 }

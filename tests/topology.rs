@@ -221,6 +221,37 @@ fn the_holes_a_capped_search_closes_are_located_one_by_one() {
     );
 }
 
+/// The tunnels located one by one never add up to more than the cage closes, though taking a
+/// group out of the solid may open more (it can cut through parts thinner than a cell: the
+/// fertility capped at resolution 20 had one group that opened 5 where the cage closes 1).
+#[test]
+fn the_located_tunnels_never_outnumber_the_closed_ones() {
+    let mut cases = vec![(
+        "handles",
+        common::sphere_with_handles(5, 0.4, 0.08),
+        CageOptions::default().with_max_resolution(16),
+    )];
+    if let Some(dir) = common::shared_meshes() {
+        let fertility = cagegen::io::read_mesh(&dir.join("fertility.off")).unwrap();
+        for n in [16, 20] {
+            let opts = CageOptions::default().with_max_resolution(n);
+            cases.push(("fertility", fertility.clone(), opts));
+        }
+    }
+    for (name, mesh, opts) in cases {
+        let c = cage(&mesh, &opts).unwrap();
+        let t = &c.report.tunnels;
+        let closed: i64 = t.closed.iter().map(|c| c.count).sum();
+        let located: i64 = t.located.iter().map(|l| l.count).sum();
+        assert!(closed > 0, "{name}: {t:?}");
+        assert!(
+            located <= closed,
+            "{name}: {located} located of {closed}: {t:?}"
+        );
+        assert!(t.located.iter().all(|l| l.count > 0 && l.width >= 0.0));
+    }
+}
+
 #[test]
 fn max_resolution_caps_the_search_and_the_report_says_so() {
     let plate = common::drilled_plate(30, 20, 2.0, &common::spread_holes(30, 20, 6));
