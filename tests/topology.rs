@@ -164,8 +164,8 @@ fn the_damaged_bunny_gets_genus_zero_cages_at_250_vertices() {
 }
 
 /// Issue 18's part: two dozen through-holes of 1 % of the part's length (genus 24). Slow
-/// (resolution 260; the target run simplifies from about 95k vertices): run with
-/// `cargo test --release --test topology -- --ignored`.
+/// (the default cage needs resolution 260, 17 s; the 1000-vertex one starts from the part's
+/// offset, 22 s): run with `cargo test --release --test topology -- --ignored`.
 #[test]
 #[ignore]
 fn a_part_with_two_dozen_small_holes_gets_all_of_them() {
@@ -181,6 +181,8 @@ fn a_part_with_two_dozen_small_holes_gets_all_of_them() {
     let t = cage(&plate, &CageOptions::default().with_target_vertices(1000)).unwrap();
     assert_eq!(t.mesh.positions.len(), 1000);
     assert_eq!(valid_genus(&plate, &t), 24);
+    let from_offset = t.report.simplification.as_ref().and_then(|s| s.offset);
+    assert!(from_offset.is_some(), "{:?}", t.report.resolutions_tried);
 }
 
 /// Issue 18's 24-hole part with the search capped at resolution 128, where its cells are
