@@ -21,9 +21,7 @@
 //! the voxel route.
 
 use crate::check::{check_prepared, self_intersecting_pairs, CheckOptions};
-use crate::mesh::{
-    angle_vertex_normals, area_vertex_normals, edges, MeshFacts, MeshIndex, TriMesh,
-};
+use crate::mesh::{edges, vertex_normals, MeshFacts, MeshIndex, NormalWeights, TriMesh};
 use glam::DVec3;
 
 /// The offset cage (as checked, and its positions for the simplification) and the distance it
@@ -54,9 +52,16 @@ pub(crate) fn offset_cage(
     distances: &[f64],
 ) -> Option<Offset> {
     let (base, triangles) = referenced(mesh);
-    let fields: Vec<Vec<DVec3>> = [area_vertex_normals, angle_vertex_normals]
-        .iter()
-        .filter_map(|normals| unit_normals(normals(base.len(), &triangles, |v| base[v as usize])))
+    let fields: Vec<Vec<DVec3>> = [NormalWeights::Area, NormalWeights::Angle]
+        .into_iter()
+        .filter_map(|w| {
+            unit_normals(vertex_normals(
+                base.len(),
+                &triangles,
+                |v| base[v as usize],
+                w,
+            ))
+        })
         .collect();
     let ring = neighbours(base.len(), &triangles);
     // Only the verdict is wanted: few distance samples, no hull.
@@ -270,7 +275,12 @@ mod tests {
         let voxel = (index.bounds.max - index.bounds.min).max_element() / 96.0;
         let (margin, d) = (voxel / 20.0, 0.3 * voxel);
         let (base, triangles) = referenced(&m);
-        let area = area_vertex_normals(base.len(), &triangles, |v| base[v as usize]);
+        let area = vertex_normals(
+            base.len(),
+            &triangles,
+            |v| base[v as usize],
+            NormalWeights::Area,
+        );
         let plain = TriMesh::new(
             base.iter()
                 .zip(&area)

@@ -676,12 +676,14 @@ fn check_mesh(m: &TriMesh, role: Role) -> Result<Option<(DVec3, DVec3)>, RenderE
     Ok(bounds)
 }
 
-/// Area-weighted vertex normals in the frame's normalized coordinates
-/// ([`crate::mesh::area_vertex_normals`]).
+/// Area-weighted vertex normals in the frame's normalized coordinates.
 fn vertex_normals(mesh: &TriMesh, frame: &Frame) -> Vec<DVec3> {
-    crate::mesh::area_vertex_normals(mesh.positions.len(), &mesh.triangles, |v| {
-        frame.norm(mesh.positions[v as usize])
-    })
+    crate::mesh::vertex_normals(
+        mesh.positions.len(),
+        &mesh.triangles,
+        |v| frame.norm(mesh.positions[v as usize]),
+        crate::mesh::NormalWeights::Area,
+    )
 }
 
 /// Undirected edges of a triangle list, each once, sorted; zero-length index pairs dropped.

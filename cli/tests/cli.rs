@@ -425,32 +425,45 @@ fn nested_cages_hold_each_other() {
     assert_eq!(r["nesting"]["valid"], true);
 }
 
+/// `cagegen cage` on `mesh` (written to a scratch folder `name`) with `args`, which must
+/// succeed: its output text and its report.
+fn cage_with_report(
+    name: &str,
+    mesh: &cagegen::TriMesh,
+    args: &[&str],
+) -> (String, serde_json::Value) {
+    let d = scratch(name);
+    let input = d.join("mesh.obj");
+    let faces = cagegen::io::Faces::Triangles(&mesh.triangles);
+    cagegen::io::write_mesh(&input, &mesh.positions, faces).unwrap();
+    let (out, report) = (d.join("cage.obj"), d.join("r.json"));
+    let mut all = vec![
+        "cage",
+        input.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ];
+    all.extend_from_slice(args);
+    let o = run(&all);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let r = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    (text(&o), r)
+}
+
 /// A target above the capped voxel start on a closed mesh starts from the mesh offset, and the
 /// summary line and the report say so.
 #[test]
 fn the_summary_names_the_offset_start() {
-    let d = scratch("offset");
-    let mesh = d.join("torus.obj");
-    let torus = common::torus(2.0, 0.7, 72, 36);
-    let faces = cagegen::io::Faces::Triangles(&torus.triangles);
-    cagegen::io::write_mesh(&mesh, &torus.positions, faces).unwrap();
-    let (out, report) = (d.join("cage.obj"), d.join("r.json"));
-    let o = run(&[
-        "cage",
-        mesh.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--target-vertices",
-        "300",
-        "--report",
-        report.to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
-    let t = text(&o);
+    let (t, r) = cage_with_report(
+        "offset",
+        &common::torus(2.0, 0.7, 72, 36),
+        &["--target-vertices", "300"],
+    );
     assert!(t.contains("300 cage vertices"), "{t}");
     assert!(t.contains("from the mesh offset"), "{t}");
     assert!(t.contains("genus [1] (matches), VALID"), "{t}");
-    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     assert!(r["simplification"]["offset"]
         .as_f64()
         .is_some_and(|x| x > 0.0));
@@ -458,25 +471,9 @@ fn the_summary_names_the_offset_start() {
 
 #[test]
 fn the_summary_says_where_the_closed_tunnels_are() {
-    let d = scratch("tunnels");
-    let mesh = d.join("plate.obj");
     let holes = common::spread_holes(30, 20, 6);
     let plate = common::drilled_plate(30, 20, 2.0, &holes);
-    let faces = cagegen::io::Faces::Triangles(&plate.triangles);
-    cagegen::io::write_mesh(&mesh, &plate.positions, faces).unwrap();
-    let (out, report) = (d.join("cage.obj"), d.join("r.json"));
-    let o = run(&[
-        "cage",
-        mesh.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--min-tunnel",
-        "0.1",
-        "--report",
-        report.to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
-    let t = text(&o);
+    let (t, r) = cage_with_report("tunnels", &plate, &["--min-tunnel", "0.1"]);
     assert!(t.contains("6 tunnels narrower than"), "{t}");
     // The hole (of the unit cells at x, y) that a point lies in.
     let hole_of = |p: [f64; 3]| {
@@ -486,7 +483,6 @@ fn the_summary_says_where_the_closed_tunnels_are() {
         })
     };
     // The report: each hole once, its walls within it, one unit wide.
-    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     let mut found: Vec<usize> = r["tunnels"]["located"]
         .as_array()
         .unwrap()

@@ -163,47 +163,41 @@ pub struct EdgeUse {
     pub forward: u32,
 }
 
-/// Area-weighted vertex normals of `triangles` over `n` vertices whose positions `position`
-/// gives: unit, or zero where every incident face is degenerate (or none is), in the
-/// triangles' own winding. |cross| is twice a face's area, so summing the cross products
-/// weights by area.
-pub(crate) fn area_vertex_normals(
-    n: usize,
-    triangles: &[[u32; 3]],
-    position: impl Fn(u32) -> DVec3,
-) -> Vec<DVec3> {
-    let mut acc = vec![DVec3::ZERO; n];
-    for t in triangles {
-        let [a, b, c] = t.map(&position);
-        let cross = (b - a).cross(c - a);
-        for &v in t {
-            acc[v as usize] += cross;
-        }
-    }
-    for v in &mut acc {
-        *v = v.normalize_or_zero();
-    }
-    acc
+/// How [`vertex_normals`] weights each face's normal at a corner.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum NormalWeights {
+    /// By the face's area (the cross product of two edges is twice it).
+    Area,
+    /// By the face's angle at the corner (Thürmer and Wüthrich 1998): a sliver weighs its small
+    /// angle there, not its area's share, and a fine strip of faces counts no more than one
+    /// face over the same angle.
+    Angle,
 }
 
-/// Angle-weighted vertex normals (Thürmer and Wüthrich 1998) of `triangles` over `n` vertices:
-/// each face's unit normal weighted by its angle at the vertex, so a sliver's weight is its
-/// small angle there, not its area's share, and a fine strip of faces counts no more than one
-/// face over the same angle. Unit, or zero where no incident face has a normal.
-pub(crate) fn angle_vertex_normals(
+/// Vertex normals of `triangles` over `n` vertices whose positions `position` gives, in the
+/// triangles' own winding: unit, or zero where no incident face has a normal.
+pub(crate) fn vertex_normals(
     n: usize,
     triangles: &[[u32; 3]],
     position: impl Fn(u32) -> DVec3,
+    weights: NormalWeights,
 ) -> Vec<DVec3> {
     let mut acc = vec![DVec3::ZERO; n];
     for t in triangles {
         let p = t.map(&position);
-        let normal = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+        let cross = (p[1] - p[0]).cross(p[2] - p[0]);
         for k in 0..3 {
-            let angle = (p[(k + 1) % 3] - p[k]).angle_between(p[(k + 2) % 3] - p[k]);
-            if angle.is_finite() {
-                acc[t[k] as usize] += normal * angle;
-            }
+            acc[t[k] as usize] += match weights {
+                NormalWeights::Area => cross,
+                NormalWeights::Angle => {
+                    let angle = (p[(k + 1) % 3] - p[k]).angle_between(p[(k + 2) % 3] - p[k]);
+                    if angle.is_finite() {
+                        cross.normalize_or_zero() * angle
+                    } else {
+                        DVec3::ZERO
+                    }
+                }
+            };
         }
     }
     for v in &mut acc {
