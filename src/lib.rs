@@ -131,8 +131,8 @@ pub use frame::FrameKind;
 pub use genus::{ClosedTunnels, ComponentTopology, GenusSource, Limit, TunnelReport};
 pub use mesh::{facts, ComponentFacts, MeshFacts, MeshIndex, PolyMesh, TriMesh};
 pub use pipeline::{
-    cage, cages, validate_mesh, Cage, CageOptions, CageReport, Error, NestingReport, Progress,
-    ProgressFn, Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_MIN_TUNNEL,
+    cage, cages, validate_mesh, Cage, CageOptions, CageReport, Error, NestingReport, OffsetStart,
+    Progress, ProgressFn, Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_MIN_TUNNEL,
     DEFAULT_RESOLUTION, MAX_VOXELS,
 };
 pub use tunnels::LocatedTunnel;

@@ -556,6 +556,8 @@ pub struct CageReport {
     /// The simplification, when a target was given: its statistics and the vertex count of the
     /// fine cage it started from.
     pub simplification: Option<SimplifyReport>,
+    /// What became of the offset start.
+    pub offset_start: OffsetStart,
     /// In a nested sequence, every cage but the finest: how it holds the next finer cage.
     pub nesting: Option<NestingReport>,
 }
@@ -573,6 +575,34 @@ pub struct NestingReport {
     pub valid: bool,
     /// Smallest gap to the finer cage.
     pub min_gap: f64,
+}
+
+/// What became of the offset start (the mesh pushed out along its vertex normals as the fine
+/// cage, `crate::offset`) in a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "outcome")]
+#[non_exhaustive]
+pub enum OffsetStart {
+    /// Not tried: no target above the capped voxel start, an open or non-manifold mesh, a
+    /// resolution asked for, the plain cage, or a mesh of too few or too many vertices.
+    #[default]
+    NotTried,
+    /// Tried, and refused by the exact checker at every distance (or of another genus): the
+    /// voxel route ran.
+    Refused,
+    /// Valid, but its simplification could go no lower than `reached` vertices toward
+    /// `target` (each closed part needs at least 4): the voxel route ran.
+    Stuck {
+        /// Vertices reached.
+        reached: usize,
+        /// The target.
+        target: usize,
+    },
+    /// The simplification started from it, pushed out by `distance`.
+    Used {
+        /// How far the mesh was pushed out (absolute).
+        distance: f64,
+    },
 }
 
 /// What the simplification to a target did.
@@ -847,6 +877,8 @@ struct Run<'a> {
     /// The closed tunnels located at a resolution for a count closed, for the reports of its
     /// targets.
     located: Option<(usize, i64, Vec<LocatedTunnel>)>,
+    /// What became of the offset start.
+    offset_outcome: OffsetStart,
 }
 
 /// Tells `progress` where the run is; `Err(Cancelled)` when it asks to stop.
@@ -920,6 +952,7 @@ impl<'a> Run<'a> {
             ceiling: (0, Limit::Plain),
             pending: None,
             located: None,
+            offset_outcome: OffsetStart::NotTried,
         };
         run.ceiling = run.search_ceiling();
         Ok(run)
@@ -994,10 +1027,10 @@ impl<'a> Run<'a> {
         match self.offset_start() {
             Ok(Some(cages)) => return Ok(cages),
             // Too tight a start for the target: the voxel route has room.
-            Ok(None)
-            | Err(Error::Simplify {
-                source: SimplifyError::Stuck { .. },
-            }) => {}
+            Ok(None) => {}
+            Err(Error::Simplify {
+                source: SimplifyError::Stuck { reached, target },
+            }) => self.offset_outcome = OffsetStart::Stuck { reached, target },
             Err(e) => return Err(e),
         }
         self.require_coarse_solid()?;
@@ -1052,6 +1085,7 @@ impl<'a> Run<'a> {
         let distances = OFFSET_DISTANCES.map(|d| d * grid.voxel);
         let found = offset_cage(self.mesh, &self.index, &self.input, margin, &distances);
         self.tm.offset = clock.elapsed().as_secs_f64();
+        self.offset_outcome = OffsetStart::Refused;
         let Some(o) = found else {
             return Ok(None);
         };
@@ -1062,6 +1096,9 @@ impl<'a> Run<'a> {
         if !matches {
             return Ok(None);
         }
+        self.offset_outcome = OffsetStart::Used {
+            distance: o.distance,
+        };
         let at = Attempt {
             resolution: n,
             grid,
@@ -1447,6 +1484,7 @@ impl<'a> Run<'a> {
             check: report,
             seconds: self.tm,
             simplification,
+            offset_start: self.offset_outcome,
             nesting: None,
         };
         Ok(Cage {

@@ -3,7 +3,9 @@
 //! valid cage; otherwise the voxel route runs as before.
 
 mod common;
-use cagegen::{cage, check, facts, Cage, CageOptions, CheckOptions, CheckReport, TriMesh};
+use cagegen::{
+    cage, check, facts, Cage, CageOptions, CheckOptions, CheckReport, OffsetStart, TriMesh,
+};
 
 fn checked(mesh: &TriMesh, c: &Cage) -> CheckReport {
     let opts = CheckOptions::default()
@@ -31,6 +33,7 @@ fn a_large_target_on_a_closed_mesh_starts_from_its_offset_and_is_tighter() {
     assert_eq!(c.mesh, one.mesh, "the cage depends on the thread count");
     let d = start_offset(&c).expect("the offset start");
     assert!(d > c.report.margin && d < c.report.voxel_size, "{d}");
+    assert_eq!(c.report.offset_start, OffsetStart::Used { distance: d });
     let s = c.report.simplification.as_ref().unwrap();
     assert_eq!(s.start_vertices, torus.positions.len());
     assert!(
@@ -68,6 +71,29 @@ fn a_mesh_whose_offset_meets_itself_takes_the_voxel_route() {
     let r = checked(&m, &c);
     assert!(r.valid, "{:?}", r.failures);
     assert!(c.report.seconds.offset > 0.0, "the offset was tried");
+    assert_eq!(c.report.offset_start, OffsetStart::Refused);
+}
+
+#[test]
+fn an_offset_start_that_gets_stuck_falls_back_to_the_voxel_route() {
+    // 72 icosahedra in a row, 6 apart: the offset is a valid cage of 72 parts, which the
+    // collapses cannot bring under 4 vertices each (284 asked for); the voxel grid (cells of
+    // about 5) joins them into one.
+    let mut m = TriMesh::default();
+    for i in 0..72 {
+        let s = common::icosphere(0, 1.0, [6.0 * i as f64, 0.0, 0.0]);
+        m = common::concat(&m, &s);
+    }
+    let c = cage(&m, &CageOptions::default().with_target_vertices(284)).unwrap();
+    let OffsetStart::Stuck { reached, target } = c.report.offset_start else {
+        panic!("not stuck: {:?}", c.report.offset_start);
+    };
+    assert!(reached >= 4 * 72 && target == 284, "{reached} {target}");
+    assert_eq!(start_offset(&c), None);
+    assert!(!c.report.resolutions_tried.is_empty());
+    assert_eq!(c.mesh.positions.len(), 284);
+    let r = checked(&m, &c);
+    assert!(r.valid, "{:?}", r.failures);
 }
 
 /// At 1000 vertices (about 2000 faces), the offset start's cages, with bounds the voxel start's
