@@ -9,13 +9,15 @@
 //! bridged by feature voxels (their dilated boxes meet both walls). So a feature voxel is a
 //! *gap voxel* when, within its reach (half its dilated box's diagonal), two mesh faces face
 //! each other: normals more than 120 degrees apart, each face's nearest point in front of the
-//! other face. The two sides of a thin plate face away from each
-//! other and do not count. Gap voxels are grouped (26-connected), and a group closes tunnels
+//! other face (tested on the nearest face point of each of 26 normal directions). The two sides
+//! of a thin plate face away from each other and do not count. Gap voxels are grouped
+//! (26-connected), and a group closes tunnels
 //! when taking it out of the solid lowers the solid's Euler characteristic (vertices - edges +
 //! faces - cubes of its closed cubes, which is components - tunnels + cavities): each tunnel
 //! it opens lowers it by one. A group in a narrow groove or a sharp concave crease leaves the
 //! characteristic as it is and is not reported. A tunnel that the mesh's own
-//! self-intersections shut has walls that meet, and shows as a gap of (nearly) zero width.
+//! self-intersections shut has walls that meet, and should show as a gap of about zero width
+//! (not tested).
 //!
 //! What it finds, measured (session 11): on drilled plates, every hole narrower than a cell
 //! (6 of 6 at `min_tunnel` 0.1; 21 of the 22 that resolution 128 leaves closed in the
@@ -50,8 +52,7 @@ const FACING: f64 = -0.5;
 pub struct LocatedTunnel {
     /// Where: the box of the mesh wall points found across the gap, `[min, max]`.
     pub bounds: [[f64; 3]; 2],
-    /// The narrowest gap found between the facing walls (absolute; about zero where the mesh's
-    /// own self-intersections shut it).
+    /// The narrowest gap found between the facing walls (absolute).
     pub width: f64,
     /// Handles this bridge closes.
     pub count: i64,
