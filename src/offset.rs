@@ -21,7 +21,7 @@
 //! the voxel route.
 
 use crate::check::{check_prepared, self_intersecting_pairs, CheckOptions};
-use crate::mesh::{edges, vertex_normals, MeshFacts, MeshIndex, NormalWeights, TriMesh};
+use crate::mesh::{edges_of, vertex_normals, MeshFacts, MeshIndex, NormalWeights, TriMesh};
 use glam::DVec3;
 
 /// The offset cage (as checked, and its positions for the simplification) and the distance it
@@ -153,8 +153,7 @@ impl Neighbours {
 
 /// The neighbours of the `n` vertices of `triangles`.
 fn neighbours(n: usize, triangles: &[[u32; 3]]) -> Neighbours {
-    let mesh = TriMesh::new(vec![[0.0; 3]; n], triangles.to_vec());
-    let edges = edges(&mesh);
+    let edges = edges_of(n, triangles);
     let mut start = vec![0usize; n + 1];
     for e in &edges {
         start[e.a as usize + 1] += 1;

@@ -234,10 +234,15 @@ fn groups(grid: &Grid, gaps: &[Gap]) -> Vec<Vec<usize>> {
     out
 }
 
+/// The `d`-th (0 to 26, 13 being `c` itself) point of the 3x3x3 block around `c`.
+fn around(c: [i64; 3], d: i64) -> [i64; 3] {
+    [c[0] + d % 3 - 1, c[1] + (d / 3) % 3 - 1, c[2] + d / 9 - 1]
+}
+
 /// The linear indices of the (up to 26) voxels around `c` inside the grid.
 fn neighbours_26(grid: &Grid, c: [i64; 3]) -> impl Iterator<Item = usize> + '_ {
     (0..27).filter(|&d| d != 13).filter_map(move |d| {
-        let n = [c[0] + d % 3 - 1, c[1] + (d / 3) % 3 - 1, c[2] + d / 9 - 1];
+        let n = around(c, d);
         inside(grid, n).then(|| grid.index(n[0] as usize, n[1] as usize, n[2] as usize))
     })
 }
@@ -264,7 +269,7 @@ fn euler_change(field: &Field, cells: &[usize]) -> i64 {
     for &v in cells {
         let c = g.coords(v).map(|x| 2 * x as i64 + 1);
         for d in 0..27 {
-            let e = [c[0] + d % 3 - 1, c[1] + (d / 3) % 3 - 1, c[2] + d / 9 - 1];
+            let e = around(c, d);
             if !seen.insert(e) {
                 continue;
             }

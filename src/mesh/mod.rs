@@ -210,10 +210,14 @@ pub(crate) fn vertex_normals(
 /// index are skipped. Linear time: a counting sort on the smaller endpoint, then a small sort
 /// per vertex.
 pub fn edges(mesh: &TriMesh) -> Vec<EdgeUse> {
-    let n = mesh.positions.len();
+    edges_of(mesh.positions.len(), &mesh.triangles)
+}
+
+/// [`edges`] of `triangles` over `n` vertices.
+pub(crate) fn edges_of(n: usize, triangles: &[[u32; 3]]) -> Vec<EdgeUse> {
     let mut start = vec![0u32; n + 1];
     let good = |t: &[u32; 3]| t[0] != t[1] && t[1] != t[2] && t[2] != t[0];
-    for t in mesh.triangles.iter().filter(|t| good(t)) {
+    for t in triangles.iter().filter(|t| good(t)) {
         for i in 0..3 {
             start[t[i].min(t[(i + 1) % 3]) as usize + 1] += 1;
         }
@@ -224,7 +228,7 @@ pub fn edges(mesh: &TriMesh) -> Vec<EdgeUse> {
     let mut fill = start.clone();
     // (other endpoint, forward?) per half-edge, bucketed by the smaller endpoint.
     let mut slots = vec![(0u32, false); start[n] as usize];
-    for t in mesh.triangles.iter().filter(|t| good(t)) {
+    for t in triangles.iter().filter(|t| good(t)) {
         for i in 0..3 {
             let (u, v) = (t[i], t[(i + 1) % 3]);
             let (lo, hi) = (u.min(v), u.max(v));
