@@ -95,17 +95,8 @@ fn unfolded(
     d: f64,
 ) -> Option<(Vec<DVec3>, TriMesh)> {
     for round in 0..=UNFOLD_ROUNDS {
-        let positions: Vec<DVec3> = base
-            .iter()
-            .zip(&normals)
-            .map(|(&p, &n)| p + n * d)
-            .collect();
-        let cage = TriMesh::new(
-            positions.iter().map(|p| p.to_array()).collect(),
-            triangles.to_vec(),
-        );
-        let tris: Vec<_> = (0..triangles.len()).map(|t| cage.tri(t)).collect();
-        let crossing = self_intersecting_pairs(&cage, &tris);
+        let (positions, cage) = pushed(base, triangles, &normals, d);
+        let crossing = crossings(&cage);
         if crossing.is_empty() {
             return Some((positions, cage));
         }
@@ -124,6 +115,27 @@ fn unfolded(
         normals = smoothed(normals, ring, &at);
     }
     None
+}
+
+/// `base` pushed out by `d` along `normals`: the positions, and the cage on `triangles`.
+fn pushed(
+    base: &[DVec3],
+    triangles: &[[u32; 3]],
+    normals: &[DVec3],
+    d: f64,
+) -> (Vec<DVec3>, TriMesh) {
+    let positions: Vec<DVec3> = base.iter().zip(normals).map(|(&p, &n)| p + n * d).collect();
+    let cage = TriMesh::new(
+        positions.iter().map(|p| p.to_array()).collect(),
+        triangles.to_vec(),
+    );
+    (positions, cage)
+}
+
+/// The face pairs of `cage` that cross.
+fn crossings(cage: &TriMesh) -> Vec<[u32; 2]> {
+    let tris: Vec<_> = (0..cage.triangles.len()).map(|t| cage.tri(t)).collect();
+    self_intersecting_pairs(cage, &tris)
 }
 
 /// `normals` with each vertex marked in `at`, in order, replaced by the mean of its own and its
@@ -241,18 +253,10 @@ mod tests {
         normals[a] = (normals[a] + along).normalize();
         normals[b] = (normals[b] - along).normalize();
         let ring = neighbours(base.len(), &triangles);
-        let plain = TriMesh::new(
-            base.iter()
-                .zip(&normals)
-                .map(|(&p, &n)| (p + n * 0.4).to_array())
-                .collect(),
-            triangles.clone(),
-        );
-        let tris: Vec<_> = (0..triangles.len()).map(|t| plain.tri(t)).collect();
-        assert!(!self_intersecting_pairs(&plain, &tris).is_empty());
+        let (_, plain) = pushed(&base, &triangles, &normals, 0.4);
+        assert!(!crossings(&plain).is_empty());
         let (positions, cage) = unfolded(&base, &triangles, normals, &ring, 0.4).expect("unfolded");
-        let tris: Vec<_> = (0..triangles.len()).map(|t| cage.tri(t)).collect();
-        assert!(self_intersecting_pairs(&cage, &tris).is_empty());
+        assert!(crossings(&cage).is_empty());
         // Only the crossing faces' vertices and their neighbours moved.
         let moved = positions
             .iter()
@@ -280,15 +284,18 @@ mod tests {
             |v| base[v as usize],
             NormalWeights::Area,
         );
-        let plain = TriMesh::new(
-            base.iter()
-                .zip(&area)
-                .map(|(&p, &n)| (p + n * d).to_array())
-                .collect(),
-            triangles.clone(),
-        );
-        let tris: Vec<_> = (0..triangles.len()).map(|t| plain.tri(t)).collect();
-        assert!(!self_intersecting_pairs(&plain, &tris).is_empty());
+        let (_, plain) = pushed(&base, &triangles, &area, d);
+        assert!(!crossings(&plain).is_empty());
+        // Unfolded, the area normals alone still leave mesh faces within the margin: the
+        // angle-weighted ones are what makes it valid.
+        let ring = neighbours(base.len(), &triangles);
+        let (_, area_cage) = unfolded(&base, &triangles, area, &ring, d).expect("unfolded");
+        let opts = CheckOptions {
+            margin,
+            samples: 64,
+            hull: false,
+        };
+        assert!(!check_prepared(&m, &index, Some(&facts), &area_cage, &opts).valid);
         let o = offset_cage(&m, &index, &facts, margin, &[d]).expect("a valid offset");
         assert_eq!(o.distance, d);
     }
