@@ -2,7 +2,7 @@
 //! target's simplification starts from.
 //!
 //! In: a closed, manifold, consistently oriented mesh, its [`MeshIndex`] and facts, the margin
-//! and the distances to try, shortest last. Out: the first offset that is a valid cage by the
+//! and an [`OffsetPlan`] (the distances to try, shortest last, and the vertex normals). Out: the first offset that is a valid cage by the
 //! exact checker (closed, outward, embedded, at least the margin from the mesh, every part of
 //! the mesh inside), on the mesh's referenced vertices renumbered, or `None`.
 //!
@@ -37,24 +37,33 @@ pub(crate) struct Offset {
 /// elk) stay whatever the normals.
 const UNFOLD_ROUNDS: usize = 3;
 
-/// The first of `distances` at which `mesh` pushed out along its vertex normals (smoothed where
-/// the offset crosses itself) is a valid cage with `margin`, or `None`. At each distance the
-/// area-weighted normals come first, then the angle-weighted ones: the two agree on most
-/// meshes, but on slivers the area weights tilt a normal so far that mesh faces end within the
-/// margin (the rocker arm), while at 1000 vertices the area-weighted start gave the Kitten the
-/// lower Hausdorff distance (0.84 % of the diagonal against 0.95 %). A field in which some
-/// vertex has no normal is skipped.
+/// How to push a mesh out: the distances to try, first to last, in units of a length given
+/// with it, and at each the vertex normals to try, in order.
+pub(crate) struct OffsetPlan {
+    pub(crate) distances: &'static [f64],
+    pub(crate) weights: &'static [NormalWeights],
+}
+
+/// The first offset of `mesh` along `plan` (distances in units of `unit`, each with the
+/// normals in order; normals smoothed where the offset crosses itself) that is a valid cage
+/// with `margin`, or `None`. Area- and angle-weighted normals agree on most meshes, but on
+/// slivers the area weights tilt a normal so far that mesh faces end within the margin (the
+/// rocker arm), and the angle weights fold less at long distances (the elephant); which comes
+/// first is the caller's measured choice. A field in which some vertex has no normal is
+/// skipped.
 pub(crate) fn offset_cage(
     mesh: &TriMesh,
     index: &MeshIndex,
     facts: &MeshFacts,
     margin: f64,
-    distances: &[f64],
+    unit: f64,
+    plan: &OffsetPlan,
 ) -> Option<Offset> {
     let (base, triangles) = referenced(mesh);
-    let fields: Vec<Vec<DVec3>> = [NormalWeights::Area, NormalWeights::Angle]
-        .into_iter()
-        .filter_map(|w| {
+    let fields: Vec<Vec<DVec3>> = plan
+        .weights
+        .iter()
+        .filter_map(|&w| {
             unit_normals(vertex_normals(
                 base.len(),
                 &triangles,
@@ -80,9 +89,9 @@ pub(crate) fn offset_cage(
                 distance: d,
             })
     };
-    distances
+    plan.distances
         .iter()
-        .find_map(|&d| fields.iter().find_map(|normals| valid(d, normals)))
+        .find_map(|&d| fields.iter().find_map(|normals| valid(d * unit, normals)))
 }
 
 /// `base` pushed out by `d` along `normals`, smoothed at the crossings until the offset does
@@ -216,6 +225,14 @@ mod tests {
     use super::*;
     use crate::mesh::MeshIndex;
 
+    /// A plan of `distances`, area-weighted normals first.
+    fn both(distances: &'static [f64]) -> OffsetPlan {
+        OffsetPlan {
+            distances,
+            weights: &[NormalWeights::Area, NormalWeights::Angle],
+        }
+    }
+
     /// An axis-aligned box as a closed, outward triangle mesh.
     fn cube(h: f64) -> TriMesh {
         crate::tests::common::cuboid([0.0; 3], [h; 3])
@@ -225,7 +242,7 @@ mod tests {
     fn a_box_pushed_out_is_a_valid_cage_at_the_first_distance() {
         let m = cube(1.0);
         let (index, facts) = MeshIndex::with_facts(&m);
-        let o = offset_cage(&m, &index, &facts, 0.01, &[0.1, 0.05]).expect("an offset");
+        let o = offset_cage(&m, &index, &facts, 0.01, 1.0, &both(&[0.1, 0.05])).expect("an offset");
         assert_eq!(o.distance, 0.1);
         assert_eq!((o.positions.len(), o.mesh.triangles.len()), (8, 12));
         assert!(o.mesh.signed_volume() > 1.0);
@@ -237,7 +254,7 @@ mod tests {
         let (index, facts) = MeshIndex::with_facts(&m);
         // Every corner ends the distance from where it was on the mesh, so nearer than the
         // margin: the shorter distance is refused too.
-        assert!(offset_cage(&m, &index, &facts, 0.2, &[0.1, 0.05]).is_none());
+        assert!(offset_cage(&m, &index, &facts, 0.2, 1.0, &both(&[0.1, 0.05])).is_none());
     }
 
     #[test]
@@ -296,7 +313,7 @@ mod tests {
             hull: false,
         };
         assert!(!check_prepared(&m, &index, Some(&facts), &area_cage, &opts).valid);
-        let o = offset_cage(&m, &index, &facts, margin, &[d]).expect("a valid offset");
+        let o = offset_cage(&m, &index, &facts, margin, d, &both(&[1.0])).expect("a valid offset");
         assert_eq!(o.distance, d);
     }
 
@@ -305,7 +322,7 @@ mod tests {
         let mut m = cube(1.0);
         m.positions.push([5.0, 5.0, 5.0]);
         let (index, facts) = MeshIndex::with_facts(&m);
-        let o = offset_cage(&m, &index, &facts, 0.01, &[0.1]).expect("an offset");
+        let o = offset_cage(&m, &index, &facts, 0.01, 1.0, &both(&[0.1])).expect("an offset");
         assert_eq!(o.positions.len(), 8);
     }
 }

@@ -13,8 +13,8 @@ use crate::genus::{
     Shortfall, TunnelReport,
 };
 use crate::mesh::MeshIndex;
-use crate::mesh::{facts, MeshFacts, TriMesh};
-use crate::offset::offset_cage;
+use crate::mesh::{facts, MeshFacts, NormalWeights, TriMesh};
+use crate::offset::{offset_cage, OffsetPlan};
 use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
 use crate::simplify::{simplify, SimplifyError, SimplifyStats};
 use crate::smooth::{smooth, SmoothOptions, SmoothStats};
@@ -583,8 +583,8 @@ pub struct NestingReport {
 #[serde(rename_all = "snake_case", tag = "outcome")]
 #[non_exhaustive]
 pub enum OffsetStart {
-    /// Not tried: no target above the capped voxel start, an open or non-manifold mesh, a
-    /// resolution asked for, the plain cage, or a mesh of too few or too many vertices.
+    /// Not tried: no target, an open or non-manifold mesh, a resolution asked for, the plain
+    /// cage, or a mesh of too few or too many vertices for the target.
     #[default]
     NotTried,
     /// Tried, and refused by the exact checker at every distance (or of another genus): the
@@ -819,11 +819,28 @@ const FINE_FACTOR: f64 = 100.0;
 /// 1000-vertex cage than its voxel start of 27k, 1.024 against 1.036).
 const OFFSET_ROOM: f64 = 1.5;
 
-/// Distances the offset start tries, in voxel edges of the target's resolution, first to
-/// last: a longer one folds at more concave creases (the fandisk's and the fertility's at
-/// 0.6, the elephant's at 1), a shorter one leaves the collapses less room. Starting at 0.6
-/// was no tighter at 1000 vertices (BENCHMARKS.md).
-const OFFSET_DISTANCES: [f64; 2] = [0.3, 0.15];
+/// How the offset start pushes the mesh out, for a fine start capped at
+/// [`FINE_MAX_RESOLUTION`] (targets above about 280 vertices): distances in voxel edges, first
+/// to last, each tried with area-weighted normals, then angle-weighted ones. A longer distance
+/// folds at more concave creases (the fandisk's and the fertility's at 0.6, the elephant's at
+/// 1), a shorter one leaves the collapses less room. At 1000 vertices, 0.6 first was no
+/// tighter, and angle-weighted normals first put the Kitten at 0.95 % Hausdorff against 0.84 %
+/// (BENCHMARKS.md, sessions 10 and 11).
+const OFFSET_CAPPED: OffsetPlan = OffsetPlan {
+    distances: &[0.3, 0.15],
+    weights: &[NormalWeights::Area, NormalWeights::Angle],
+};
+
+/// How the offset start pushes the mesh out for a smaller target, whose fine start is not
+/// capped: farther, angle-weighted normals first (they fold less: the elephant's offset is
+/// valid at 1 voxel with them, at 0.6 with area weights). At 250 vertices this gave the torus,
+/// the Kitten, the fandisk and the elephant 1.035, 1.057, 1.026 and 1.106 in volume ratio,
+/// against 1.037, 1.064, 1.039 and 1.104 from the voxel start, in a third to a half of the
+/// time (BENCHMARKS.md, session 12).
+const OFFSET_UNCAPPED: OffsetPlan = OffsetPlan {
+    distances: &[1.0, 0.6, 0.3, 0.15],
+    weights: &[NormalWeights::Angle, NormalWeights::Area],
+};
 
 /// Highest resolution a target's fine start takes: beyond it a start costs more than it gains
 /// (a 1000-vertex horse from resolution 96 takes half a minute).
@@ -836,23 +853,34 @@ fn fine_resolution(target: usize) -> usize {
 }
 
 /// Whether [`Run::offset_start`] is tried for a mesh with facts `input`: a closed, manifold,
-/// oriented mesh, the genus search on, the resolution automatic, a largest target whose fine
-/// start is capped at [`FINE_MAX_RESOLUTION`], and the mesh's vertices between
-/// [`OFFSET_ROOM`] times that target and the capped start's (about `3 n^2`).
+/// oriented mesh, the genus search on, the resolution automatic, a target, and the mesh's
+/// vertices between [`OFFSET_ROOM`] times the largest target and the vertices of the fine
+/// voxel start for it (about `3 n^2` at its resolution `n`): a mesh the fine start holds fewer
+/// vertices than keeps the voxel route, whose collapses are fewer.
 fn offset_start_applies(opts: &CageOptions, input: &MeshFacts) -> bool {
     let largest = largest_target(opts);
     let closed = input.watertight && input.manifold && input.oriented;
-    if !opts.homeomorphic
-        || largest == 0
-        || !closed
-        || !matches!(opts.resolution, Resolution::Auto)
-        || fine_resolution(largest) <= FINE_MAX_RESOLUTION
+    if !opts.homeomorphic || largest == 0 || !closed || !matches!(opts.resolution, Resolution::Auto)
     {
         return false;
     }
-    let n = FINE_MAX_RESOLUTION as f64;
+    let n = fine_start_resolution(largest) as f64;
     let v = input.referenced_vertices as f64;
     v <= 3.0 * n * n && v >= OFFSET_ROOM * largest as f64
+}
+
+/// The resolution of the fine voxel start for a largest target of `target` vertices.
+fn fine_start_resolution(target: usize) -> usize {
+    fine_resolution(target).clamp(DEFAULT_RESOLUTION, FINE_MAX_RESOLUTION)
+}
+
+/// The offset start's plan for a largest target of `target` vertices.
+fn offset_plan(target: usize) -> OffsetPlan {
+    if fine_resolution(target) > FINE_MAX_RESOLUTION {
+        OFFSET_CAPPED
+    } else {
+        OFFSET_UNCAPPED
+    }
 }
 
 /// One run of the pipeline: the prepared mesh, the options, and what has been measured so far.
@@ -1062,17 +1090,9 @@ impl<'a> Run<'a> {
     }
 
     /// A target's cages simplified from the mesh pushed out along its vertex normals
-    /// ([`crate::offset`]): tried when the mesh is closed and manifold, the resolution is the
-    /// target's and capped ([`FINE_MAX_RESOLUTION`]: the voxel start then has fewer than
-    /// [`FINE_FACTOR`] times the target's vertices), and the mesh has fewer vertices than that
-    /// resolution's voxel cage (about `3 n^2`) yet [`OFFSET_ROOM`] times the largest target.
-    /// The margin is the voxel route's. `None` when it is not tried or no offset is a valid
-    /// cage.
-    ///
-    /// Measured at 250 vertices, where the voxel start is not capped, the offset start was
-    /// three times faster but looser or worse shaped on the torus, the Kitten and the
-    /// elephant (elephant 1.107-1.111 against 1.104; the fandisk gained, 1.026 against 1.039);
-    /// at 1000 it was tighter and better shaped on the Kitten, the torus and the fertility.
+    /// ([`crate::offset`]), when [`offset_start_applies`], by the [`offset_plan`] of the
+    /// largest target, in voxel edges of its fine start's resolution. The margin is the voxel
+    /// route's. `None` when it is not tried or no offset is a valid cage of the mesh's genus.
     fn offset_start(&mut self) -> Result<Option<Vec<Cage>>, Error> {
         if !offset_start_applies(self.opts, &self.input) {
             return Ok(None);
@@ -1082,8 +1102,15 @@ impl<'a> Run<'a> {
         self.resolution = n;
         self.stage(Stage::Offset)?;
         let (grid, margin) = self.grid(n)?;
-        let distances = OFFSET_DISTANCES.map(|d| d * grid.voxel);
-        let found = offset_cage(self.mesh, &self.index, &self.input, margin, &distances);
+        let plan = offset_plan(largest_target(self.opts));
+        let found = offset_cage(
+            self.mesh,
+            &self.index,
+            &self.input,
+            margin,
+            grid.voxel,
+            &plan,
+        );
         self.tm.offset = clock.elapsed().as_secs_f64();
         self.offset_outcome = OffsetStart::Refused;
         let Some(o) = found else {
@@ -1124,7 +1151,7 @@ impl<'a> Run<'a> {
             }
             Resolution::Auto => match largest_target(self.opts) {
                 0 => DEFAULT_RESOLUTION,
-                t => fine_resolution(t).clamp(DEFAULT_RESOLUTION, FINE_MAX_RESOLUTION),
+                t => fine_start_resolution(t),
             },
         }
     }
@@ -1555,16 +1582,17 @@ mod tests {
     }
 
     #[test]
-    fn the_offset_start_is_tried_only_where_the_voxel_start_is_capped_and_the_mesh_fits() {
+    fn the_offset_start_is_tried_only_where_the_fine_start_holds_the_mesh() {
         let torus = common::torus(2.0, 0.7, 72, 36);
         assert_eq!(torus.positions.len(), 2592);
         let at = |t: usize| CageOptions::default().with_target_vertices(t);
-        // 250 vertices: the voxel start has its full hundred per target vertex.
-        assert!(!applies(&torus, &at(250)));
+        assert!(applies(&torus, &at(250)));
         assert!(applies(&torus, &at(300)));
         // Fewer than 1.5 mesh vertices per target vertex: no room for the collapses.
         assert!(applies(&torus, &at(1700)));
         assert!(!applies(&torus, &at(1800)));
+        // More vertices than the fine start for 20 vertices (resolution 26, about 2,000).
+        assert!(!applies(&torus, &at(20)));
         // A resolution asked for, or the plain voxel cage, keep the voxel route.
         assert!(!applies(&torus, &at(300).with_resolution(96)));
         assert!(!applies(&torus, &at(300).with_homeomorphic(false)));
@@ -1576,5 +1604,13 @@ mod tests {
         let mut open = torus.clone();
         open.triangles.pop();
         assert!(!applies(&open, &at(300)));
+    }
+
+    #[test]
+    fn targets_whose_fine_start_is_capped_push_the_offset_out_less_far() {
+        assert_eq!(fine_resolution(276), 96);
+        assert_eq!(offset_plan(276).distances, OFFSET_UNCAPPED.distances);
+        assert_eq!(offset_plan(1000).distances, OFFSET_CAPPED.distances);
+        assert!(OFFSET_CAPPED.distances[0] < OFFSET_UNCAPPED.distances[0]);
     }
 }

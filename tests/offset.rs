@@ -1,6 +1,7 @@
-//! The offset start (issue 15): a target above what the capped voxel start serves well
-//! simplifies the closed mesh itself, pushed out along its vertex normals, when that is a
-//! valid cage; otherwise the voxel route runs as before.
+//! The offset start (issue 15): a target on a closed mesh with fewer vertices than its fine
+//! voxel start simplifies the mesh itself, pushed out along its vertex normals, when that is a
+//! valid cage; otherwise the voxel route runs as before. The 250-vertex cages of
+//! `tests/simplify.rs` start from it too.
 
 mod common;
 use cagegen::{

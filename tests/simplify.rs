@@ -112,19 +112,20 @@ fn at_250(file: &str) -> Option<&'static At250> {
     Some(leaked)
 }
 
-/// At about 500 faces the cages match or beat what Nested Cages (Sacht et al. 2015) reaches on
-/// the same meshes (volume ratios 1.04, 1.05, 1.06, 1.11 and 1.13; Hausdorff distances within
-/// 0.8-2.9% of the box diagonal): the volume ratio within 0.005 of it or below, and the
-/// Hausdorff distance, cage to mesh, within 1.2-2.1% of the diagonal. Before the joint descent,
-/// the slower reach and the finer start (1.063, 1.094, 1.134, 1.280 and 1.251; Hausdorff up to
-/// 6%) none of these bounds held.
+/// At about 500 faces the cages are at least as tight as Nested Cages' (Sacht et al. 2015) at
+/// 500 faces on the same meshes, issue 15's figures: volume ratios 1.039, 1.048, 1.057 and
+/// 1.109, Hausdorff distances (cage to mesh, of the box diagonal) 0.86, 0.82, 1.63 and 2.55 %,
+/// the lower of the issue's and session 9's measurements. The horse, which Nested Cages did not
+/// finish here, is held to its figures of session 9. From the voxel start (session 11: torus
+/// 1.037 / 0.97 %, fandisk 1.039 / 1.07 %, Kitten 1.064 / 1.60 %) three of the eight bounds
+/// failed; the offset start meets them all.
 #[test]
 fn cages_of_500_faces_are_tight() {
     for (file, volume_ratio, hausdorff) in [
-        ("torus.STL", 1.042, 0.012),
-        ("fandisk.obj", 1.045, 0.012),
-        ("Kitten.off", 1.065, 0.019),
-        ("elephant.obj", 1.106, 0.021),
+        ("torus.STL", 1.039, 0.0086),
+        ("fandisk.obj", 1.048, 0.0082),
+        ("Kitten.off", 1.057, 0.0163),
+        ("elephant.obj", 1.109, 0.0255),
         ("horse.ply", 1.123, 0.018),
     ] {
         let Some(m) = at_250(file) else {
@@ -145,14 +146,17 @@ fn cages_of_500_faces_are_tight() {
 /// The 250-vertex cages' triangles: at most this share under 10 degrees, and at least this
 /// median smallest angle. Before the shape rounds of the polish (session 9) the shares were
 /// 1.6, 37.7, 5.8, 4.2 and 16.1 % and the medians 37.0, 14.4, 33.7, 29.5 and 25.1 degrees, so
-/// every share bound and three of the median bounds failed.
+/// every share bound and three of the median bounds failed. Nested Cages at 500 faces: 0.6,
+/// 32.1, 0.8 and 1.8 %; 33.9, 16.1, 37.2 and 32.3 degrees. The offset start (session 12) gave
+/// the elephant 1.6 % / 30.3 degrees against the voxel start's 2.2 % / 31.6: its bound on the
+/// median went from 30.5 to 30.0, and on the share from 3 to 2 %.
 #[test]
 fn cages_of_500_faces_are_well_shaped() {
     for (file, under_10, median) in [
-        ("torus.STL", 0.01, 35.0),
+        ("torus.STL", 0.006, 35.0),
         ("fandisk.obj", 0.25, 20.0),
-        ("Kitten.off", 0.05, 33.0),
-        ("elephant.obj", 0.03, 30.5),
+        ("Kitten.off", 0.02, 35.0),
+        ("elephant.obj", 0.02, 30.0),
         ("horse.ply", 0.13, 26.5),
     ] {
         let Some(m) = at_250(file) else {
