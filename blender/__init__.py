@@ -28,8 +28,10 @@ def _settings(cls):
             name="Homeomorphic", default=True,
             description="Raise the resolution until the cage has the genus of the mesh"),
         margin=FloatProperty(
-            name="Margin", default=0.05, min=0.001, max=0.2, precision=3,
-            description="Smallest gap between cage and mesh, as a fraction of the voxel edge"),
+            name="Margin", default=0.0, min=0.0, max=0.2, precision=3,
+            description="Smallest gap between cage and mesh, as a fraction of the voxel edge "
+                        "(0: cagegen's default, 0.05, or 0.02 for a target above about 280 "
+                        "vertices started from the mesh offset)"),
         deform=EnumProperty(
             name="Deform", items=DEFORMS, default='MESH_DEFORM',
             description="Modifier added to the source object and bound to the cage"),
@@ -101,7 +103,7 @@ class OBJECT_OT_cagegen_cage(bpy.types.Operator):
 
         try:
             cage = cagegen.cage(
-                vertices, faces, homeomorphic=self.homeomorphic, margin=self.margin,
+                vertices, faces, homeomorphic=self.homeomorphic, margin=self.margin or None,
                 target_vertices=self.target_vertices or None, progress=progress)
         except Exception as e:  # cagegen.CageError (bad input) and anything unexpected
             return self._fail(f"cagegen: {e}")

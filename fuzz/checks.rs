@@ -152,7 +152,9 @@ fn margin_below_ulps(mesh: &TriMesh, opts: &CageOptions) -> bool {
         }
     }
     let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
-    let margin = opts.margin * extent
+    // The smaller of the two default margins, when none is asked for.
+    let fraction = opts.margin.unwrap_or(cagegen::OFFSET_MARGIN);
+    let margin = fraction * extent
         / (match opts.resolution {
             cagegen::Resolution::Voxels(n) => n,
             _ => 16,

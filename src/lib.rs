@@ -132,8 +132,8 @@ pub use genus::{ClosedTunnels, ComponentTopology, GenusSource, Limit, TunnelRepo
 pub use mesh::{facts, ComponentFacts, MeshFacts, MeshIndex, PolyMesh, TriMesh};
 pub use pipeline::{
     cage, cages, validate_mesh, Cage, CageOptions, CageReport, Error, NestingReport, OffsetStart,
-    Progress, ProgressFn, Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_MIN_TUNNEL,
-    DEFAULT_RESOLUTION, MAX_VOXELS,
+    Progress, ProgressFn, Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_MARGIN,
+    DEFAULT_MIN_TUNNEL, DEFAULT_RESOLUTION, MAX_VOXELS, OFFSET_MARGIN,
 };
 pub use tunnels::LocatedTunnel;
 

@@ -42,6 +42,8 @@ const UNFOLD_ROUNDS: usize = 3;
 pub(crate) struct OffsetPlan {
     pub(crate) distances: &'static [f64],
     pub(crate) weights: &'static [NormalWeights],
+    /// The margin its cages keep when none is asked for, in the same unit.
+    pub(crate) margin: f64,
 }
 
 /// The first offset of `mesh` along `plan` (distances in units of `unit`, each with the
@@ -230,6 +232,7 @@ mod tests {
         OffsetPlan {
             distances,
             weights: &[NormalWeights::Area, NormalWeights::Angle],
+            margin: 0.0,
         }
     }
 

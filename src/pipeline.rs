@@ -180,8 +180,11 @@ pub struct CageOptions {
     /// Grid orientation. Default value: [`FrameKind::Pca`].
     pub frame: FrameKind,
     /// Smallest gap between cage and mesh, as a fraction of the voxel edge, in (0, 0.2].
-    /// Default value: 0.05.
-    pub margin: f64,
+    /// Default value: `None`, which is [`DEFAULT_MARGIN`] (0.05), or [`OFFSET_MARGIN`] (0.02)
+    /// when a target's cages start from the mesh offset and its fine start is capped (above
+    /// about 280 vertices): those cages lie near the mesh everywhere, and at 1000 vertices the
+    /// larger gap cost 0.005 to 0.027 of volume ratio (BENCHMARKS.md, session 12).
+    pub margin: Option<f64>,
     /// Smoothing iterations; 0 keeps the voxel surface. Default value: 20.
     pub smooth_iterations: usize,
     /// Smoothing step in (0, 1]. Default value: 0.5.
@@ -214,6 +217,11 @@ pub struct CageOptions {
     pub nested: bool,
 }
 
+/// The margin, in voxel edges, when none is asked for ([`CageOptions::margin`]).
+pub const DEFAULT_MARGIN: f64 = 0.05;
+/// The margin, in voxel edges of the capped fine start, of a target's cages started from the
+/// mesh offset when none is asked for ([`CageOptions::margin`]).
+pub const OFFSET_MARGIN: f64 = 0.02;
 /// Resolution used when none is asked for: the paper's 16^3 grid.
 pub const DEFAULT_RESOLUTION: usize = 16;
 /// Largest grid, in voxels, the pipeline will allocate.
@@ -228,7 +236,7 @@ impl Default for CageOptions {
         CageOptions {
             resolution: Resolution::Auto,
             frame: FrameKind::Pca,
-            margin: 0.05,
+            margin: None,
             smooth_iterations: 20,
             smooth_step: 0.5,
             homeomorphic: true,
@@ -289,8 +297,13 @@ impl CageOptions {
     }
     /// With a margin (fraction of the voxel edge).
     pub fn with_margin(mut self, m: f64) -> Self {
-        self.margin = m;
+        self.margin = Some(m);
         self
+    }
+    /// The margin of the voxel route, in voxel edges: the one asked for, or
+    /// [`DEFAULT_MARGIN`].
+    fn voxel_margin(&self) -> f64 {
+        self.margin.unwrap_or(DEFAULT_MARGIN)
     }
     /// With a number of smoothing iterations.
     pub fn with_smooth_iterations(mut self, n: usize) -> Self {
@@ -336,13 +349,10 @@ impl CageOptions {
 
     /// Checks every option's range; the error names the option.
     pub fn validate(&self) -> Result<(), Error> {
-        if !(self.margin > 0.0 && self.margin <= 0.2) {
+        if let Some(m) = self.margin.filter(|m| !(*m > 0.0 && *m <= 0.2)) {
             return Err(Error::option(
                 "margin",
-                format!(
-                    "{} must be in (0, 0.2] (a fraction of the voxel edge)",
-                    self.margin
-                ),
+                format!("{m} must be in (0, 0.2] (a fraction of the voxel edge)"),
             ));
         }
         if !(self.smooth_step > 0.0 && self.smooth_step <= 1.0) {
@@ -829,6 +839,7 @@ const OFFSET_ROOM: f64 = 1.5;
 const OFFSET_CAPPED: OffsetPlan = OffsetPlan {
     distances: &[0.3, 0.15],
     weights: &[NormalWeights::Area, NormalWeights::Angle],
+    margin: OFFSET_MARGIN,
 };
 
 /// How the offset start pushes the mesh out for a smaller target, whose fine start is not
@@ -840,6 +851,7 @@ const OFFSET_CAPPED: OffsetPlan = OffsetPlan {
 const OFFSET_UNCAPPED: OffsetPlan = OffsetPlan {
     distances: &[1.0, 0.6, 0.3, 0.15],
     weights: &[NormalWeights::Angle, NormalWeights::Area],
+    margin: DEFAULT_MARGIN,
 };
 
 /// Highest resolution a target's fine start takes: beyond it a start costs more than it gains
@@ -998,7 +1010,7 @@ impl<'a> Run<'a> {
         let wanted = opts.min_tunnel * (b.max - b.min).length();
         // Grid::new sizes a cell as lmax / (n - 2 d - 0.01) with the dilation d in cells; the
         // opening width is 2 + 2 d cells.
-        let d = 2.0 * opts.margin;
+        let d = 2.0 * opts.voxel_margin();
         let lmax = self.frame.extent().max_element();
         let needed = (2.0 + 2.0 * d) * lmax / wanted + 2.0 * d + 0.01;
         let (mut n, mut limit) = if needed.is_finite() && needed < opts.max_resolution as f64 {
@@ -1091,8 +1103,9 @@ impl<'a> Run<'a> {
 
     /// A target's cages simplified from the mesh pushed out along its vertex normals
     /// ([`crate::offset`]), when [`offset_start_applies`], by the [`offset_plan`] of the
-    /// largest target, in voxel edges of its fine start's resolution. The margin is the voxel
-    /// route's. `None` when it is not tried or no offset is a valid cage of the mesh's genus.
+    /// largest target, in voxel edges of its fine start's resolution, keeping the margin asked
+    /// for or the plan's. `None` when it is not tried or no offset is a valid cage of the
+    /// mesh's genus.
     fn offset_start(&mut self) -> Result<Option<Vec<Cage>>, Error> {
         if !offset_start_applies(self.opts, &self.input) {
             return Ok(None);
@@ -1101,8 +1114,9 @@ impl<'a> Run<'a> {
         let clock = Instant::now();
         self.resolution = n;
         self.stage(Stage::Offset)?;
-        let (grid, margin) = self.grid(n)?;
         let plan = offset_plan(largest_target(self.opts));
+        let fraction = self.opts.margin.unwrap_or(plan.margin);
+        let (grid, margin) = self.grid(n, fraction)?;
         let found = offset_cage(
             self.mesh,
             &self.index,
@@ -1138,6 +1152,7 @@ impl<'a> Run<'a> {
             topology,
             matches,
             offset: Some(o.distance),
+            margin: fraction,
         };
         self.finish(at).map(Some)
     }
@@ -1232,7 +1247,7 @@ impl<'a> Run<'a> {
         }
         let clock = Instant::now();
         self.stage(Stage::Voxelize)?;
-        let (grid, margin) = self.grid(n)?;
+        let (grid, margin) = self.grid(n, self.opts.voxel_margin())?;
         let mut field = mark_features(self.mesh, &grid);
         self.tm.voxelize += clock.elapsed().as_secs_f64();
         let clock = Instant::now();
@@ -1280,15 +1295,16 @@ impl<'a> Run<'a> {
             topology,
             matches,
             offset: None,
+            margin: self.opts.voxel_margin(),
         })
     }
 
-    /// The grid at resolution `n` and the absolute margin, when both fit in memory and in the
-    /// coordinates' precision.
-    fn grid(&self, n: usize) -> Result<(Grid, f64), Error> {
+    /// The grid at resolution `n` and the absolute margin of `fraction` of its voxel edge,
+    /// when both fit in memory and in the coordinates' precision.
+    fn grid(&self, n: usize, fraction: f64) -> Result<(Grid, f64), Error> {
         // Voxels are dilated by twice the margin: the vertex split may take one half of the
         // difference and the final gap keeps the margin with room to spare.
-        let grid = Grid::new(&self.frame, n, 2.0 * self.opts.margin);
+        let grid = Grid::new(&self.frame, n, 2.0 * fraction);
         if grid.len() > MAX_VOXELS {
             return Err(Error::TooFine {
                 resolution: n,
@@ -1301,7 +1317,7 @@ impl<'a> Run<'a> {
         // apart from the mesh.
         let b = &self.index.bounds;
         let magnitude = b.min.abs().max(b.max.abs()).max_element();
-        let margin = self.opts.margin * grid.voxel;
+        let margin = fraction * grid.voxel;
         if margin < 1e-14 * magnitude {
             return Err(Error::TooSmallForPosition { margin, magnitude });
         }
@@ -1312,7 +1328,7 @@ impl<'a> Run<'a> {
     fn finish(&mut self, mut at: Attempt) -> Result<Vec<Cage>, Error> {
         let opts = self.opts;
         let clock = Instant::now();
-        let sopts = SmoothOptions::for_voxel(at.grid.voxel, opts.margin)
+        let sopts = SmoothOptions::for_voxel(at.grid.voxel, at.margin)
             .with_iterations(opts.smooth_iterations)
             .with_step(opts.smooth_step);
         let margin = sopts.margin;
@@ -1415,7 +1431,7 @@ impl<'a> Run<'a> {
         let closed = closed_tunnels(cage, topology);
         let b = &self.index.bounds;
         let diagonal = (b.max - b.min).length();
-        let finest = Grid::new(&self.frame, self.ceiling.0, 2.0 * self.opts.margin);
+        let finest = Grid::new(&self.frame, self.ceiling.0, 2.0 * self.opts.voxel_margin());
         TunnelReport {
             diagonal,
             ceiling_width: opening_width(finest.voxel, finest.dilation),
@@ -1570,6 +1586,8 @@ struct Attempt {
     /// The distance of the offset start, when this is the mesh pushed out rather than a
     /// voxel cage.
     offset: Option<f64>,
+    /// The margin its cages keep, in voxel edges of `grid`.
+    margin: f64,
 }
 
 #[cfg(test)]

@@ -6,6 +6,7 @@
 mod common;
 use cagegen::{
     cage, check, facts, Cage, CageOptions, CheckOptions, CheckReport, OffsetStart, TriMesh,
+    DEFAULT_MARGIN, OFFSET_MARGIN,
 };
 
 fn checked(mesh: &TriMesh, c: &Cage) -> CheckReport {
@@ -34,6 +35,9 @@ fn a_large_target_on_a_closed_mesh_starts_from_its_offset_and_is_tighter() {
     assert_eq!(c.mesh, one.mesh, "the cage depends on the thread count");
     let d = start_offset(&c).expect("the offset start");
     assert!(d > c.report.margin && d < c.report.voxel_size, "{d}");
+    // 300 vertices are above the capped fine start: the offset's own, smaller margin.
+    let voxel = c.report.voxel_size;
+    assert!((c.report.margin - OFFSET_MARGIN * voxel).abs() < 1e-12 * voxel);
     assert_eq!(c.report.offset_start, OffsetStart::Used { distance: d });
     let s = c.report.simplification.as_ref().unwrap();
     assert_eq!(s.start_vertices, torus.positions.len());
@@ -46,9 +50,14 @@ fn a_large_target_on_a_closed_mesh_starts_from_its_offset_and_is_tighter() {
     assert!(r.valid, "{:?}", r.failures);
     assert_eq!(facts(&c.mesh).genus, Some(1));
     assert!(c.report.topology_matches);
-    // The voxel route, asked for by naming the same resolution, has the same margin and is
-    // looser.
-    let voxel = cage(&torus, &opts.clone().with_resolution(c.report.resolution)).unwrap();
+    // A margin asked for is kept.
+    let asked = cage(&torus, &opts.clone().with_margin(DEFAULT_MARGIN)).unwrap();
+    assert!(start_offset(&asked).is_some());
+    let asked_voxel = asked.report.voxel_size;
+    assert!((asked.report.margin - DEFAULT_MARGIN * asked_voxel).abs() < 1e-12 * asked_voxel);
+    // The voxel route, asked for by naming the same resolution and margin, is looser.
+    let at_n = opts.clone().with_resolution(c.report.resolution);
+    let voxel = cage(&torus, &at_n.with_margin(OFFSET_MARGIN)).unwrap();
     assert_eq!(start_offset(&voxel), None);
     assert_eq!(voxel.report.margin, c.report.margin);
     let v = checked(&torus, &voxel);
@@ -97,19 +106,21 @@ fn an_offset_start_that_gets_stuck_falls_back_to_the_voxel_route() {
     assert!(r.valid, "{:?}", r.failures);
 }
 
-/// At 1000 vertices (about 2000 faces), the offset start's cages, with bounds the voxel start's
-/// cages of 59dedfe fail (Kitten 1.036 / 0.87 % / 4.9 % / 32.2 degrees, fandisk 1.028 / 0.80 %
-/// / 7.8 % / 30.8). Nested Cages at 2000 faces: Kitten 1.015 / 0.76 % / 0.4 % / 44.6, fandisk
-/// 1.019 / 0.38 %. Bounds: volume ratio, Hausdorff (of the diagonal), share under 10 degrees,
-/// median smallest angle.
+/// At 1000 vertices (about 2000 faces), the offset start's cages are at least as tight as
+/// Nested Cages' at 2000 faces (issue 15: Kitten 1.015 / 0.76 %, fandisk 1.019 / 0.38 %; the
+/// Kitten's shape 0.4 % / 44.6 degrees). The voxel start's cages of 59dedfe fail every bound
+/// (Kitten 1.036 / 0.87 % / 4.9 % / 32.2, fandisk 1.028 / 0.80 % / 7.8 % / 30.8); the offset
+/// start's at a margin of 0.05 voxel failed five of the eight (session 11: Kitten 1.024 /
+/// 0.84 % / 1.1 % / 40.9, fandisk 1.018 / 0.31 % / 1.6 % / 33.5). Bounds: volume ratio, Hausdorff (of the diagonal), share under 10
+/// degrees, median smallest angle.
 #[test]
 fn cages_of_2000_faces_from_the_offset_are_tight_and_well_shaped() {
     let Some(dir) = common::shared_meshes() else {
         return;
     };
     for (file, volume, hausdorff, under_10, median) in [
-        ("Kitten.off", 1.027, 0.0095, 0.02, 39.0),
-        ("fandisk.obj", 1.021, 0.004, 0.025, 32.0),
+        ("Kitten.off", 1.015, 0.0076, 0.015, 40.0),
+        ("fandisk.obj", 1.019, 0.0038, 0.01, 34.0),
     ] {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).expect(file);
         let c = cage(&mesh, &CageOptions::default().with_target_vertices(1000)).unwrap();

@@ -159,9 +159,10 @@ struct CageArgs {
     /// Orientation of the voxel grid.
     #[arg(long, value_enum, default_value = "pca")]
     frame: FrameArg,
-    /// Smallest gap between cage and mesh, as a fraction of the voxel edge.
-    #[arg(long, default_value_t = 0.05)]
-    margin: f64,
+    /// Smallest gap between cage and mesh, as a fraction of the voxel edge [default: 0.05, or
+    /// 0.02 for a target above about 280 vertices started from the mesh offset]
+    #[arg(long)]
+    margin: Option<f64>,
     /// Smoothing iterations (0 keeps the voxel surface).
     #[arg(long, default_value_t = 20)]
     smooth_iterations: usize,
@@ -314,7 +315,6 @@ fn cage_options(a: &CageArgs) -> CageOptions {
             FrameArg::Pca => FrameKind::Pca,
             FrameArg::Axis => FrameKind::Axis,
         })
-        .with_margin(a.margin)
         .with_smooth_iterations(a.smooth_iterations)
         .with_homeomorphic(a.homeomorphic || !a.plain)
         .with_min_tunnel(a.min_tunnel)
@@ -323,6 +323,9 @@ fn cage_options(a: &CageArgs) -> CageOptions {
         .with_nested(a.nested);
     if let Some(n) = a.resolution {
         o = o.with_resolution(n);
+    }
+    if let Some(m) = a.margin {
+        o = o.with_margin(m);
     }
     if let Some(f) = a.sparse_factor {
         o = o.with_sparse_factor(f);

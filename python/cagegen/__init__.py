@@ -208,7 +208,7 @@ def cage(
     homeomorphic: bool | None = None,
     target_vertices: int | None = None,
     target_faces: int | None = None,
-    margin: float = 0.05,
+    margin: float | None = None,
     smooth_iterations: int = 20,
     frame: str = "pca",
     max_resolution: int | None = None,
@@ -231,7 +231,9 @@ def cage(
             paper's plain voxel cage.
         target_vertices: simplify to exactly this many vertices.
         target_faces: simplify to exactly this many (an even number of) triangles.
-        margin: smallest cage/mesh gap, as a fraction of the voxel edge, in (0, 0.2].
+        margin: smallest cage/mesh gap, as a fraction of the voxel edge, in (0, 0.2]; None
+            takes the library's default: 0.05, or 0.02 for a target above about 280 vertices
+            whose cage starts from the mesh offset.
         smooth_iterations: constrained curvature-flow iterations (0: the voxel surface).
         frame: ``"pca"`` (principal axes) or ``"axis"`` (world axes).
         max_resolution: where the homeomorphic search stops; None takes the library's default.
@@ -280,7 +282,7 @@ def nested_cages(
     target_vertices: Sequence[int],
     *,
     resolution: int | None = None,
-    margin: float = 0.05,
+    margin: float | None = None,
     smooth_iterations: int = 20,
     frame: str = "pca",
     max_resolution: int | None = None,
@@ -333,7 +335,7 @@ def _cages(
     homeomorphic: bool | None,
     targets: list[Any],
     target_faces: int | None,
-    margin: float,
+    margin: float | None,
     smooth_iterations: int,
     frame: str,
     max_resolution: int | None,
