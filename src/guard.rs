@@ -284,34 +284,48 @@ impl<'a> GuardedCage<'a> {
     /// normal direction before), sweeping no representative point, the margin away from the
     /// mesh. A lower bound of its clearance when it passes.
     fn face_alone(&self, nf: &NewFace, n0: DVec3) -> Result<f64, Refusal> {
+        match self.screen_face(nf, n0)? {
+            Some(bound) => Ok(bound),
+            None => self.clearance_query(nf.face, &nf.corners),
+        }
+    }
+
+    /// The tests of [`GuardedCage::face_alone`] that need no search of the mesh's hierarchy
+    /// for the clearance: the shape, the sweep, the bound the face had less how far it moved,
+    /// and the distance to its witness (the mesh face that came nearest before). The clearance
+    /// bound when the old one still holds; `None` when a query must settle it.
+    fn screen_face(&self, nf: &NewFace, n0: DVec3) -> Result<Option<f64>, Refusal> {
         let face = nf.face;
         if !not_flipped_nor_sliver(&nf.corners, n0, self.tol.sliver) {
             return Err(Refusal::Sliver { face });
+        }
+        let bound = self.clearance[face as usize] - nf.moved;
+        let held = bound >= self.tol.need;
+        let witness = self.witness[face as usize].load(Relaxed);
+        if !held && witness != u32::MAX && self.index.within_of(&nf.corners, witness, self.tol.need)
+        {
+            return Err(Refusal::Margin { face });
         }
         let swept = tri_aabb(&nf.old).union(tri_aabb(&nf.corners));
         if self.index.box_holds_representative(&swept) {
             return Err(Refusal::Sweeps { face });
         }
-        self.clearance_after(face, &nf.corners, nf.moved)
-            .ok_or(Refusal::Margin { face })
+        Ok(held.then_some(bound))
     }
 
-    /// A lower bound of the clearance of face `f` at `corners`, having moved by at most `moved`
-    /// from where its bound was last set; `None` when it comes within the margin.
-    fn clearance_after(&self, f: u32, corners: &Tri, moved: f64) -> Option<f64> {
-        let bound = self.clearance[f as usize] - moved;
-        if bound >= self.tol.need {
-            return Some(bound);
-        }
-        let slot = &self.witness[f as usize];
-        let mut w = Some(slot.load(Relaxed)).filter(|&w| w != u32::MAX);
+    /// A lower bound of the clearance of face `f` at `corners` by a search of the mesh's
+    /// hierarchy, which leaves the nearest mesh face measured as the face's witness; `Margin`
+    /// when it comes within the margin.
+    fn clearance_query(&self, f: u32, corners: &Tri) -> Result<f64, Refusal> {
+        // The witness was measured in the screening: the search need not try it again.
+        let mut w = None;
         let r = self
             .index
             .clearance_with_witness(corners, self.tol.need, self.tol.cap, &mut w);
         if let Some(w) = w {
-            slot.store(w, Relaxed);
+            self.witness[f as usize].store(w, Relaxed);
         }
-        r
+        r.ok_or(Refusal::Margin { face: f })
     }
 
     /// The first live cage face other than those for which `skip` holds that `tri` at
@@ -335,9 +349,19 @@ impl<'a> GuardedCage<'a> {
     /// `changed`), with `n0` the normal direction each is held to: their new clearance bounds,
     /// or why not.
     fn judge(&self, news: &[NewFace], n0: &[DVec3], changed: &[u32]) -> Result<Vec<f64>, Refusal> {
-        let mut bounds = Vec::with_capacity(news.len());
+        // Every face's screening before any face's search: nearly every tightening move is
+        // refused, most by one face's witness, and a search for another face before it is
+        // wasted (on the Kitten at 250 vertices, 40k searches for 463 moves done).
+        let mut screened = Vec::with_capacity(news.len());
         for (nf, &n) in news.iter().zip(n0) {
-            bounds.push(self.face_alone(nf, n)?);
+            screened.push(self.screen_face(nf, n)?);
+        }
+        let mut bounds = Vec::with_capacity(news.len());
+        for (nf, s) in news.iter().zip(screened) {
+            bounds.push(match s {
+                Some(bound) => bound,
+                None => self.clearance_query(nf.face, &nf.corners)?,
+            });
         }
         let skip = |g: u32| changed.binary_search(&g).is_ok();
         for nf in news {

@@ -98,6 +98,11 @@ impl MeshIndex {
         self.clearance_with_witness(t, need, cap, &mut None)
     }
 
+    /// Whether entry `w` of `tris` comes within `need` of `t` (exactly: closer than `need`).
+    pub(crate) fn within_of(&self, t: &Tri, w: u32, need: f64) -> bool {
+        tri_tri_distance(t, &self.tris[w as usize]) < need
+    }
+
     /// [`MeshIndex::clearance`] that first tries `witness`, an entry of `tris` that came close
     /// before (a face that moved a little usually fails against the same mesh face), and
     /// leaves in it the nearest entry measured exactly, if any.
@@ -108,10 +113,8 @@ impl MeshIndex {
         cap: f64,
         witness: &mut Option<u32>,
     ) -> Option<f64> {
-        if let Some(w) = *witness {
-            if tri_tri_distance(t, &self.tris[w as usize]) < need {
-                return None;
-            }
+        if witness.is_some_and(|w| self.within_of(t, w, need)) {
+            return None;
         }
         /// A subtree is summarised by its box distance when its diagonal is at most this
         /// fraction of that distance: the bound then loses at most about a third.
