@@ -246,6 +246,9 @@ pub struct ClosedTunnels {
     pub count: i64,
     /// Where: the component's bounding box, `[min, max]`.
     pub bounds: [[f64; 3]; 2],
+    /// Face pairs of the mesh that cross each other inside `bounds`, counted for a closed,
+    /// manifold mesh (0 otherwise): a tunnel the mesh's own faces shut opens at no resolution.
+    pub crossings: usize,
 }
 
 /// What the cage does with the mesh's tunnels.
@@ -298,6 +301,7 @@ pub(crate) fn closed_tunnels(cage: &TriMesh, topology: &[ComponentTopology]) -> 
             component,
             count,
             bounds: bounds_of(&parts[component].positions),
+            crossings: 0,
         })
         .collect()
 }

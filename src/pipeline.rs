@@ -5,12 +5,12 @@
 //! [`Error`]. The cage has passed [`check`](crate::check) before it is returned; a cage that
 //! fails is never returned (that would be a bug, reported as [`Error::Bug`]).
 
-use crate::check::{check, check_prepared, CheckOptions, CheckReport};
+use crate::check::{check, check_prepared, self_intersecting_pairs, CheckOptions, CheckReport};
 use crate::extract::{extract, QuadSurface};
 use crate::frame::{frame, Frame, FrameKind};
 use crate::genus::{
-    closed_tunnels, compare_topology, opening_width, ComponentTopology, Holding, Limit, Required,
-    Shortfall, TunnelReport,
+    closed_tunnels, compare_topology, opening_width, ClosedTunnels, ComponentTopology, Holding,
+    Limit, Required, Shortfall, TunnelReport,
 };
 use crate::mesh::MeshIndex;
 use crate::mesh::{facts, MeshFacts, NormalWeights, TriMesh};
@@ -917,6 +917,9 @@ struct Run<'a> {
     /// The closed tunnels located at a resolution for a count closed, for the reports of its
     /// targets.
     located: Option<(usize, i64, Vec<LocatedTunnel>)>,
+    /// Where the mesh's own faces cross (the midpoints of the crossing pairs' centroids),
+    /// once asked for.
+    crossings: Option<Vec<DVec3>>,
     /// What became of the offset start.
     offset_outcome: OffsetStart,
 }
@@ -992,6 +995,7 @@ impl<'a> Run<'a> {
             ceiling: (0, Limit::Plain),
             pending: None,
             located: None,
+            crossings: None,
             offset_outcome: OffsetStart::NotTried,
         };
         run.ceiling = run.search_ceiling();
@@ -1428,7 +1432,8 @@ impl<'a> Run<'a> {
         cage: &TriMesh,
         topology: &[ComponentTopology],
     ) -> TunnelReport {
-        let closed = closed_tunnels(cage, topology);
+        let mut closed = closed_tunnels(cage, topology);
+        self.count_crossings(&mut closed);
         let b = &self.index.bounds;
         let diagonal = (b.max - b.min).length();
         let finest = Grid::new(&self.frame, self.ceiling.0, 2.0 * self.opts.voxel_margin());
@@ -1446,6 +1451,34 @@ impl<'a> Run<'a> {
             },
             closed,
             extra_handles: Shortfall::of(topology).extra,
+        }
+    }
+
+    /// Sets each closed component's [`ClosedTunnels::crossings`]: the mesh's crossing face
+    /// pairs whose centroid lies in its box. Only for a closed, manifold mesh (a scan's
+    /// tunnels are its voxel solid's, and its open parts cross often and harmlessly), and
+    /// only when some tunnel is closed; the crossings are found once per run.
+    fn count_crossings(&mut self, closed: &mut [ClosedTunnels]) {
+        if closed.is_empty() || !(self.input.watertight && self.input.manifold) {
+            return;
+        }
+        let mesh = self.mesh;
+        let at = self.crossings.get_or_insert_with(|| {
+            let tris: Vec<_> = (0..mesh.triangles.len()).map(|t| mesh.tri(t)).collect();
+            self_intersecting_pairs(mesh, &tris)
+                .into_iter()
+                .map(|[a, b]| {
+                    let c = |t: &[DVec3; 3]| (t[0] + t[1] + t[2]) / 3.0;
+                    (c(&tris[a as usize]) + c(&tris[b as usize])) * 0.5
+                })
+                .collect()
+        });
+        for c in closed {
+            let [lo, hi] = c.bounds.map(DVec3::from);
+            c.crossings = at
+                .iter()
+                .filter(|p| p.cmpge(lo).all() && p.cmple(hi).all())
+                .count();
         }
     }
 

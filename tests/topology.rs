@@ -269,3 +269,29 @@ fn max_resolution_caps_the_search_and_the_report_says_so() {
     assert!(g < 6);
     assert_eq!(t.closed.iter().map(|c| c.count).sum::<i64>(), 6 - g);
 }
+
+/// A tunnel the mesh's own faces shut (issue 18, item 3): a torus whose hole holds a sphere
+/// that crosses the tube opens at no resolution, and the report counts the crossing face pairs
+/// in the part that closes it. A torus whose hole is merely narrower than the ceiling's cells
+/// has none.
+#[test]
+fn a_tunnel_shut_by_the_meshs_own_faces_is_reported_with_its_crossings() {
+    let torus = common::torus(2.0, 0.7, 72, 36);
+    let plugged = common::concat(&torus, &common::sphere([0.0; 3], 1.5, 24));
+    let f = facts(&plugged);
+    assert!(f.watertight && f.manifold && f.oriented, "{f:?}");
+    let opts = CageOptions::default().with_max_resolution(48);
+    let c = cage(&plugged, &opts).unwrap();
+    let t = &c.report.tunnels;
+    assert_eq!(t.closed.len(), 1, "{t:?}");
+    assert_eq!(t.closed[0].count, 1);
+    // The sphere meets the tube's inner side along two circles, 72 faces around each.
+    assert!(t.closed[0].crossings >= 2 * 72, "{t:?}");
+    assert_eq!(valid_genus(&plugged, &c), 0);
+
+    let thick = common::torus(2.0, 1.6, 72, 36);
+    let c = cage(&thick, &CageOptions::default().with_max_resolution(8)).unwrap();
+    let t = &c.report.tunnels;
+    assert_eq!(t.closed.len(), 1, "the hole is narrower than a cell: {t:?}");
+    assert_eq!(t.closed[0].crossings, 0);
+}

@@ -519,6 +519,14 @@ fn topology_note(r: &cagegen::CageReport) -> String {
         );
         s += &format!(" left closed: {why}");
         s += &located_note(t);
+        let crossings: usize = t.closed.iter().map(|c| c.crossings).sum();
+        if crossings > 0 {
+            s += &format!(
+                "; the mesh crosses itself there ({crossings} face pair{}), and a tunnel its \
+                 own faces shut opens at no resolution",
+                if crossings == 1 { "" } else { "s" }
+            );
+        }
         parts.push(s);
     }
     if t.extra_handles > 0 {

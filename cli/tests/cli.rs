@@ -520,4 +520,25 @@ fn the_summary_says_where_the_closed_tunnels_are() {
     assert_eq!(places.len(), 3, "{line}");
     assert!(places.iter().all(|&p| hole_of(p).is_some()), "{line}");
     assert!(line.contains("and 3 more"), "{line}");
+    assert!(!line.contains("crosses itself"), "{line}");
+}
+
+#[test]
+fn the_summary_says_when_the_mesh_shuts_a_tunnel_with_its_own_faces() {
+    // A sphere through a torus's hole, crossing its tube.
+    let torus = common::torus(2.0, 0.7, 72, 36);
+    let plugged = common::concat(&torus, &common::sphere([0.0; 3], 1.5, 24));
+    let (t, r) = cage_with_report("shut", &plugged, &["--max-resolution", "48"]);
+    let crossings = r["tunnels"]["closed"][0]["crossings"].as_u64().unwrap();
+    assert!(crossings > 0, "{r}");
+    let line = t
+        .lines()
+        .find(|l| l.contains("left closed"))
+        .expect("a summary");
+    assert!(
+        line.contains(&format!(
+            "the mesh crosses itself there ({crossings} face pairs)"
+        )),
+        "{line}"
+    );
 }
