@@ -152,8 +152,9 @@ fn margin_below_ulps(mesh: &TriMesh, opts: &CageOptions) -> bool {
         }
     }
     let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
-    // The smaller of the two default margins, when none is asked for.
-    let fraction = opts.margin.unwrap_or(cagegen::OFFSET_MARGIN);
+    // The inputs ask for a resolution and no genus search, so the offset start (and its
+    // smaller margin) never runs.
+    let fraction = opts.margin.unwrap_or(cagegen::DEFAULT_MARGIN);
     let margin = fraction * extent
         / (match opts.resolution {
             cagegen::Resolution::Voxels(n) => n,

@@ -246,9 +246,12 @@ pub struct ClosedTunnels {
     pub count: i64,
     /// Where: the component's bounding box, `[min, max]`.
     pub bounds: [[f64; 3]; 2],
-    /// Face pairs of the mesh that cross each other inside `bounds`, counted for a closed,
-    /// manifold mesh (0 otherwise): a tunnel the mesh's own faces shut opens at no resolution.
-    pub crossings: usize,
+    /// Face pairs of the mesh that cross each other inside `bounds` (the midpoint of their
+    /// centroids in it): a tunnel the mesh's own faces shut opens at no resolution, though
+    /// crossings elsewhere in the box may have nothing to do with the tunnel. `None` when not
+    /// counted: an open or non-manifold mesh, or one of more than 300,000 faces, where the
+    /// search costs more than a coarse cage (1.4 s of 2.1 for a closed torus of 1M faces).
+    pub crossings: Option<usize>,
 }
 
 /// What the cage does with the mesh's tunnels.
@@ -301,7 +304,7 @@ pub(crate) fn closed_tunnels(cage: &TriMesh, topology: &[ComponentTopology]) -> 
             component,
             count,
             bounds: bounds_of(&parts[component].positions),
-            crossings: 0,
+            crossings: None,
         })
         .collect()
 }

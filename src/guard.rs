@@ -291,9 +291,10 @@ impl<'a> GuardedCage<'a> {
     }
 
     /// The tests of [`GuardedCage::face_alone`] that need no search of the mesh's hierarchy
-    /// for the clearance: the shape, the sweep, the bound the face had less how far it moved,
-    /// and the distance to its witness (the mesh face that came nearest before). The clearance
-    /// bound when the old one still holds; `None` when a query must settle it.
+    /// for the clearance: the shape, the bound the face had less how far it moved, the distance
+    /// to its witness (the mesh face that came nearest before) when that bound fails, and the
+    /// sweep. The clearance bound when the old one still holds; `None` when a query must settle
+    /// it.
     fn screen_face(&self, nf: &NewFace, n0: DVec3) -> Result<Option<f64>, Refusal> {
         let face = nf.face;
         if !not_flipped_nor_sliver(&nf.corners, n0, self.tol.sliver) {
@@ -302,7 +303,11 @@ impl<'a> GuardedCage<'a> {
         let bound = self.clearance[face as usize] - nf.moved;
         let held = bound >= self.tol.need;
         let witness = self.witness[face as usize].load(Relaxed);
-        if !held && witness != u32::MAX && self.index.within_of(&nf.corners, witness, self.tol.need)
+        if !held
+            && witness != u32::MAX
+            && self
+                .index
+                .witness_within(&nf.corners, witness, self.tol.need)
         {
             return Err(Refusal::Margin { face });
         }

@@ -2,8 +2,8 @@
 //! target's simplification starts from.
 //!
 //! In: a closed, manifold, consistently oriented mesh, its [`MeshIndex`] and facts, the margin
-//! and an [`OffsetPlan`] (the distances to try, shortest last, and the vertex normals). Out: the first offset that is a valid cage by the
-//! exact checker (closed, outward, embedded, at least the margin from the mesh, every part of
+//! and an [`OffsetPlan`] (the distances to try, shortest last, and the vertex normals). Out:
+//! the first offset that is a valid cage by the exact checker (closed, outward, embedded, at least the margin from the mesh, every part of
 //! the mesh inside), on the mesh's referenced vertices renumbered, or `None`.
 //!
 //! Not in the paper, which always starts from the voxel cage (sections 3.1-3.4). A small mesh

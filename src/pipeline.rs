@@ -5,7 +5,7 @@
 //! [`Error`]. The cage has passed [`check`](crate::check) before it is returned; a cage that
 //! fails is never returned (that would be a bug, reported as [`Error::Bug`]).
 
-use crate::check::{check, check_prepared, self_intersecting_pairs, CheckOptions, CheckReport};
+use crate::check::{check, check_prepared, CheckOptions, CheckReport};
 use crate::extract::{extract, QuadSurface};
 use crate::frame::{frame, Frame, FrameKind};
 use crate::genus::{
@@ -181,9 +181,11 @@ pub struct CageOptions {
     pub frame: FrameKind,
     /// Smallest gap between cage and mesh, as a fraction of the voxel edge, in (0, 0.2].
     /// Default value: `None`, which is [`DEFAULT_MARGIN`] (0.05), or [`OFFSET_MARGIN`] (0.02)
-    /// when a target's cages start from the mesh offset and its fine start is capped (above
-    /// about 280 vertices): those cages lie near the mesh everywhere, and at 1000 vertices the
-    /// larger gap cost 0.005 to 0.027 of volume ratio (BENCHMARKS.md, session 12).
+    /// when the cages start from the mesh offset and the largest target's fine start is capped
+    /// (above about 280 vertices; every target of the run keeps it): those cages lie near the
+    /// mesh everywhere, and at 1000 vertices the larger gap cost 0.005 to 0.027 of volume
+    /// ratio (BENCHMARKS.md, session 12). Where 0.02 is below what the coordinates resolve,
+    /// 0.05.
     pub margin: Option<f64>,
     /// Smoothing iterations; 0 keeps the voxel surface. Default value: 20.
     pub smooth_iterations: usize,
@@ -867,8 +869,8 @@ fn fine_resolution(target: usize) -> usize {
 /// Whether [`Run::offset_start`] is tried for a mesh with facts `input`: a closed, manifold,
 /// oriented mesh, the genus search on, the resolution automatic, a target, and the mesh's
 /// vertices between [`OFFSET_ROOM`] times the largest target and the vertices of the fine
-/// voxel start for it (about `3 n^2` at its resolution `n`): a mesh the fine start holds fewer
-/// vertices than keeps the voxel route, whose collapses are fewer.
+/// voxel start for it (about `3 n^2` at its resolution `n`): a mesh with more vertices than
+/// the fine start keeps the voxel route, whose collapses are fewer.
 fn offset_start_applies(opts: &CageOptions, input: &MeshFacts) -> bool {
     let largest = largest_target(opts);
     let closed = input.watertight && input.manifold && input.oriented;
@@ -1119,8 +1121,16 @@ impl<'a> Run<'a> {
         self.resolution = n;
         self.stage(Stage::Offset)?;
         let plan = offset_plan(largest_target(self.opts));
-        let fraction = self.opts.margin.unwrap_or(plan.margin);
-        let (grid, margin) = self.grid(n, fraction)?;
+        let mut fraction = self.opts.margin.unwrap_or(plan.margin);
+        let (grid, margin) = match self.grid(n, fraction) {
+            // The plan's smaller margin, not asked for, may be below what the coordinates
+            // resolve where the voxel route's is not.
+            Err(Error::TooSmallForPosition { .. }) if self.opts.margin.is_none() => {
+                fraction = DEFAULT_MARGIN;
+                self.grid(n, fraction)?
+            }
+            found => found?,
+        };
         let found = offset_cage(
             self.mesh,
             &self.index,
@@ -1455,31 +1465,27 @@ impl<'a> Run<'a> {
     }
 
     /// Sets each closed component's [`ClosedTunnels::crossings`]: the mesh's crossing face
-    /// pairs whose centroid lies in its box. Only for a closed, manifold mesh (a scan's
-    /// tunnels are its voxel solid's, and its open parts cross often and harmlessly), and
-    /// only when some tunnel is closed; the crossings are found once per run.
+    /// pairs whose midpoint (of the two centroids) lies in its box. Only for a closed,
+    /// manifold mesh of at most 300,000 faces (a scan's tunnels are its voxel solid's, and its
+    /// open parts cross often and harmlessly), and only when some tunnel is closed; the
+    /// crossings are found once per run, on the mesh's hierarchy, and timed with the topology.
     fn count_crossings(&mut self, closed: &mut [ClosedTunnels]) {
-        if closed.is_empty() || !(self.input.watertight && self.input.manifold) {
+        const MAX_FACES: usize = 300_000;
+        let closed_mesh = self.input.watertight && self.input.manifold;
+        if closed.is_empty() || !closed_mesh || self.mesh.triangles.len() > MAX_FACES {
             return;
         }
-        let mesh = self.mesh;
-        let at = self.crossings.get_or_insert_with(|| {
-            let tris: Vec<_> = (0..mesh.triangles.len()).map(|t| mesh.tri(t)).collect();
-            self_intersecting_pairs(mesh, &tris)
-                .into_iter()
-                .map(|[a, b]| {
-                    let c = |t: &[DVec3; 3]| (t[0] + t[1] + t[2]) / 3.0;
-                    (c(&tris[a as usize]) + c(&tris[b as usize])) * 0.5
-                })
-                .collect()
-        });
+        let clock = Instant::now();
+        let (mesh, index) = (self.mesh, &self.index);
+        let at = self
+            .crossings
+            .get_or_insert_with(|| index.crossing_points(mesh));
         for c in closed {
             let [lo, hi] = c.bounds.map(DVec3::from);
-            c.crossings = at
-                .iter()
-                .filter(|p| p.cmpge(lo).all() && p.cmple(hi).all())
-                .count();
+            let inside = |p: &&DVec3| p.cmpge(lo).all() && p.cmple(hi).all();
+            c.crossings = Some(at.iter().filter(inside).count());
         }
+        self.tm.topology += clock.elapsed().as_secs_f64();
     }
 
     /// The closed tunnels of `at`'s voxel solid, one by one, found once per resolution (the

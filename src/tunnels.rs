@@ -16,9 +16,9 @@
 //! faces - cubes of its closed cubes, which is components - tunnels + cavities): each tunnel
 //! it opens lowers it by one. A group in a narrow groove or a sharp concave crease leaves the
 //! characteristic as it is and is not reported. A tunnel that the mesh's own
-//! self-intersections shut is told by the crossings the pipeline counts in each closing
-//! component (`ClosedTunnels::crossings`; tested on a torus plugged by a sphere through its
-//! hole), not here.
+//! self-intersections shut is not told apart here; the pipeline counts the mesh's crossings in
+//! each closing component's box (`ClosedTunnels::crossings`, tested on a torus plugged by a
+//! sphere through its hole), which may also hold crossings unrelated to the tunnel.
 //!
 //! What it finds, measured (session 11): on drilled plates, every hole narrower than a cell
 //! (6 of 6 at `min_tunnel` 0.1; 21 of the 22 that resolution 128 leaves closed in the

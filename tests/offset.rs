@@ -107,11 +107,12 @@ fn an_offset_start_that_gets_stuck_falls_back_to_the_voxel_route() {
 }
 
 /// At 1000 vertices (about 2000 faces), the offset start's cages are at least as tight as
-/// Nested Cages' at 2000 faces (issue 15: Kitten 1.015 / 0.76 %, fandisk 1.019 / 0.38 %; the
-/// Kitten's shape 0.4 % / 44.6 degrees). The voxel start's cages of 59dedfe fail every bound
-/// (Kitten 1.036 / 0.87 % / 4.9 % / 32.2, fandisk 1.028 / 0.80 % / 7.8 % / 30.8); the offset
-/// start's at a margin of 0.05 voxel failed five of the eight (session 11: Kitten 1.024 /
-/// 0.84 % / 1.1 % / 40.9, fandisk 1.018 / 0.31 % / 1.6 % / 33.5). Bounds: volume ratio, Hausdorff (of the diagonal), share under 10
+/// Nested Cages' at 2000 faces (issue 15: Kitten 1.015 / 0.76 %, fandisk 1.019 / 0.38 %). The
+/// shape bounds are our own: Nested Cages' Kitten has 0.4 % / 44.6 degrees, which we miss. The
+/// voxel start's cages of 59dedfe fail every bound (Kitten 1.036 / 0.87 % / 4.9 % / 32.2,
+/// fandisk 1.028 / 0.80 % / 7.8 % / 30.8); the offset start's at a margin of 0.05 voxel failed
+/// five of the eight (session 11: Kitten 1.024 / 0.84 % / 1.1 % / 40.9, fandisk 1.018 /
+/// 0.31 % / 1.6 % / 33.5). Bounds: volume ratio, Hausdorff (of the diagonal), share under 10
 /// degrees, median smallest angle.
 #[test]
 fn cages_of_2000_faces_from_the_offset_are_tight_and_well_shaped() {
@@ -135,4 +136,26 @@ fn cages_of_2000_faces_from_the_offset_are_tight_and_well_shaped() {
         assert!(s.under_10_degrees <= under_10, "{file}: {s:?}");
         assert!(s.median_smallest_angle >= median, "{file}: {s:?}");
     }
+}
+
+/// Far from the origin, the offset's own margin (0.02 voxel) can be below what the coordinates
+/// resolve while the usual one is not: with no margin asked for, the run keeps the usual one
+/// instead of failing.
+#[test]
+fn far_from_the_origin_the_offset_keeps_the_usual_margin_rather_than_failing() {
+    let mut torus = common::torus(2.0, 0.7, 72, 36);
+    for p in &mut torus.positions {
+        p[0] += 2e11;
+    }
+    let opts = CageOptions::default().with_target_vertices(300);
+    assert!(
+        cage(&torus, &opts.clone().with_margin(OFFSET_MARGIN)).is_err(),
+        "0.02 voxel is below the coordinates' precision here"
+    );
+    let c = cage(&torus, &opts).unwrap();
+    assert!(start_offset(&c).is_some());
+    let voxel = c.report.voxel_size;
+    assert!((c.report.margin - DEFAULT_MARGIN * voxel).abs() < 1e-12 * voxel);
+    assert_eq!(c.mesh.positions.len(), 300);
+    assert!(checked(&torus, &c).valid);
 }

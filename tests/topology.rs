@@ -286,12 +286,12 @@ fn a_tunnel_shut_by_the_meshs_own_faces_is_reported_with_its_crossings() {
     assert_eq!(t.closed.len(), 1, "{t:?}");
     assert_eq!(t.closed[0].count, 1);
     // The sphere meets the tube's inner side along two circles, 72 faces around each.
-    assert!(t.closed[0].crossings >= 2 * 72, "{t:?}");
+    assert!(t.closed[0].crossings >= Some(2 * 72), "{t:?}");
     assert_eq!(valid_genus(&plugged, &c), 0);
 
     let thick = common::torus(2.0, 1.6, 72, 36);
     let c = cage(&thick, &CageOptions::default().with_max_resolution(8)).unwrap();
     let t = &c.report.tunnels;
     assert_eq!(t.closed.len(), 1, "the hole is narrower than a cell: {t:?}");
-    assert_eq!(t.closed[0].crossings, 0);
+    assert_eq!(t.closed[0].crossings, Some(0));
 }

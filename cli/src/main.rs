@@ -519,12 +519,24 @@ fn topology_note(r: &cagegen::CageReport) -> String {
         );
         s += &format!(" left closed: {why}");
         s += &located_note(t);
-        let crossings: usize = t.closed.iter().map(|c| c.crossings).sum();
+        // Each part's own box: the largest count, not a sum that may count a pair twice.
+        let crossings = t
+            .closed
+            .iter()
+            .filter_map(|c| c.crossings)
+            .max()
+            .unwrap_or(0);
         if crossings > 0 {
             s += &format!(
-                "; the mesh crosses itself there ({crossings} face pair{}), and a tunnel its \
-                 own faces shut opens at no resolution",
-                if crossings == 1 { "" } else { "s" }
+                "; the mesh also crosses itself in the part{} closing them ({crossings} face \
+                 pair{}{}), and a tunnel its own faces shut opens at no resolution",
+                if t.closed.len() == 1 { "" } else { "s" },
+                if crossings == 1 { "" } else { "s" },
+                if t.closed.len() == 1 {
+                    ""
+                } else {
+                    " in one part"
+                }
             );
         }
         parts.push(s);

@@ -537,7 +537,7 @@ fn the_summary_says_when_the_mesh_shuts_a_tunnel_with_its_own_faces() {
         .expect("a summary");
     assert!(
         line.contains(&format!(
-            "the mesh crosses itself there ({crossings} face pairs)"
+            "the mesh also crosses itself in the part closing them ({crossings} face pairs)"
         )),
         "{line}"
     );

@@ -98,8 +98,37 @@ impl MeshIndex {
         self.clearance_with_witness(t, need, cap, &mut None)
     }
 
+    /// Where the mesh crosses itself: the midpoint of the centroids of each pair of faces that
+    /// meet beyond a shared edge or vertex, each pair once. Uses this index's hierarchy; `mesh`
+    /// is the mesh it was built from (for the shared corners).
+    pub(crate) fn crossing_points(&self, mesh: &TriMesh) -> Vec<DVec3> {
+        let centroid = |t: &Tri| (t[0] + t[1] + t[2]) / 3.0;
+        let corners = |k: usize| mesh.triangles[self.face_of[k] as usize];
+        (0..self.tris.len())
+            .into_par_iter()
+            .flat_map_iter(|k| {
+                let mut hits = Vec::new();
+                self.bvh.visit_overlapping(&tri_aabb(&self.tris[k]), |j| {
+                    let j = j as usize;
+                    if j > k
+                        && predicates::faces_meet_with(
+                            corners(k),
+                            &self.tris[k],
+                            corners(j),
+                            &self.tris[j],
+                        )
+                    {
+                        hits.push((centroid(&self.tris[k]) + centroid(&self.tris[j])) * 0.5);
+                    }
+                    true
+                });
+                hits
+            })
+            .collect()
+    }
+
     /// Whether entry `w` of `tris` comes within `need` of `t` (exactly: closer than `need`).
-    pub(crate) fn within_of(&self, t: &Tri, w: u32, need: f64) -> bool {
+    pub(crate) fn witness_within(&self, t: &Tri, w: u32, need: f64) -> bool {
         tri_tri_distance(t, &self.tris[w as usize]) < need
     }
 
@@ -113,7 +142,7 @@ impl MeshIndex {
         cap: f64,
         witness: &mut Option<u32>,
     ) -> Option<f64> {
-        if witness.is_some_and(|w| self.within_of(t, w, need)) {
+        if witness.is_some_and(|w| self.witness_within(t, w, need)) {
             return None;
         }
         /// A subtree is summarised by its box distance when its diagonal is at most this
