@@ -116,6 +116,19 @@ def test_defaults_come_from_rust(sphere):
     assert cagegen.cage(v, f, resolution=6, margin=0.1).report["options"]["margin"] == 0.1
 
 
+def test_margin_none_is_the_librarys_choice():
+    # 2592 vertices at 300 (above the capped fine start): the offset start and its 0.02 voxel;
+    # asked for, 0.05 is kept.
+    v, f = torus(2.0, 0.7, n=72, m=36)
+    assert cagegen.DEFAULT_OPTIONS["margin"] is None
+    auto = cagegen.cage(v, f, target_vertices=300).report
+    assert auto["options"]["margin"] is None
+    assert auto["simplification"]["offset"] is not None
+    assert auto["margin"] == pytest.approx(0.02 * auto["voxel_size"], rel=1e-9)
+    asked = cagegen.cage(v, f, target_vertices=300, margin=0.05).report
+    assert asked["margin"] == pytest.approx(0.05 * asked["voxel_size"], rel=1e-9)
+
+
 def test_array_likes(sphere):
     v, f = sphere
     ref = cagegen.cage(v, f, resolution=6)
