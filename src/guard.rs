@@ -357,17 +357,16 @@ impl<'a> GuardedCage<'a> {
         // Every face's screening before any face's search: nearly every tightening move is
         // refused, most by one face's witness, and a search for another face before it is
         // wasted (on the Kitten at 250 vertices, 40k searches for 463 moves done).
-        let mut screened = Vec::with_capacity(news.len());
-        for (nf, &n) in news.iter().zip(n0) {
-            screened.push(self.screen_face(nf, n)?);
-        }
-        let mut bounds = Vec::with_capacity(news.len());
-        for (nf, s) in news.iter().zip(screened) {
-            bounds.push(match s {
-                Some(bound) => bound,
-                None => self.clearance_query(nf.face, &nf.corners)?,
-            });
-        }
+        let screened = news
+            .iter()
+            .zip(n0)
+            .map(|(nf, &n)| self.screen_face(nf, n))
+            .collect::<Result<Vec<_>, _>>()?;
+        let bounds = news
+            .iter()
+            .zip(screened)
+            .map(|(nf, s)| s.map_or_else(|| self.clearance_query(nf.face, &nf.corners), Ok))
+            .collect::<Result<Vec<_>, _>>()?;
         let skip = |g: u32| changed.binary_search(&g).is_ok();
         for nf in news {
             if let Some(other) = self.first_met(nf.tri, &nf.corners, skip) {

@@ -1665,9 +1665,12 @@ mod tests {
 
     #[test]
     fn targets_whose_fine_start_is_capped_push_the_offset_out_less_far() {
-        assert_eq!(fine_resolution(276), 96);
+        // 276 is the largest target whose fine start is not capped.
+        assert_eq!((fine_resolution(276), fine_resolution(277)), (96, 97));
         assert_eq!(offset_plan(276).distances, OFFSET_UNCAPPED.distances);
-        assert_eq!(offset_plan(1000).distances, OFFSET_CAPPED.distances);
+        assert_eq!(offset_plan(277).distances, OFFSET_CAPPED.distances);
+        assert_eq!(offset_plan(1000).margin, OFFSET_MARGIN);
+        assert_eq!(offset_plan(250).margin, DEFAULT_MARGIN);
         assert!(OFFSET_CAPPED.distances[0] < OFFSET_UNCAPPED.distances[0]);
     }
 }
