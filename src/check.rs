@@ -17,7 +17,7 @@
 //! The contract is written out in `docs/METHOD.md`.
 
 use crate::geom::bvh::{Aabb, Bvh};
-use crate::geom::predicates::{self, faces_meet_with};
+use crate::geom::predicates::{self, meeting_pairs};
 use crate::geom::winding::WindingIndex;
 use crate::mesh::{facts, ComponentFacts, MeshFacts, MeshIndex, TriMesh};
 use glam::DVec3;
@@ -540,26 +540,7 @@ pub(crate) fn self_intersections(cage: &TriMesh, tris: &[Tri]) -> (usize, Vec<[u
 /// Every face pair of `cage` that meets beyond a shared edge or vertex, in face order.
 pub(crate) fn self_intersecting_pairs(cage: &TriMesh, tris: &[Tri]) -> Vec<[u32; 2]> {
     let boxes: Vec<Aabb> = tris.iter().map(tri_aabb).collect();
-    let bvh = Bvh::build(&boxes);
-    (0..tris.len())
-        .into_par_iter()
-        .flat_map_iter(|t| {
-            let mut hits = Vec::new();
-            bvh.visit_overlapping(&boxes[t], |u| {
-                if (u as usize) > t && faces_meet(cage, tris, t, u as usize) {
-                    hits.push([t as u32, u]);
-                }
-                true
-            });
-            hits
-        })
-        .collect()
-}
-
-/// Whether faces `t` and `u` of a cage meet other than along what they share.
-pub(crate) fn faces_meet(cage: &TriMesh, tris: &[Tri], t: usize, u: usize) -> bool {
-    let (ft, fu) = (cage.triangles[t], cage.triangles[u]);
-    faces_meet_with(ft, &tris[t], fu, &tris[u])
+    meeting_pairs(&Bvh::build(&boxes), tris, |t| cage.triangles[t])
 }
 
 fn vertices_not_inside(

@@ -82,6 +82,18 @@ fn a_mesh_whose_offset_meets_itself_takes_the_voxel_route() {
     assert!(r.valid, "{:?}", r.failures);
     assert!(c.report.seconds.offset > 0.0, "the offset was tried");
     assert_eq!(c.report.offset_start, OffsetStart::Refused);
+    assert_keeps_the_voxel_routes_margin(&c);
+}
+
+/// A voxel-route cage keeps [`DEFAULT_MARGIN`], whatever margin the refused or stuck offset
+/// start would have kept.
+fn assert_keeps_the_voxel_routes_margin(c: &Cage) {
+    let voxel = c.report.voxel_size;
+    let m = c.report.margin;
+    assert!(
+        (m - DEFAULT_MARGIN * voxel).abs() < 1e-12 * voxel,
+        "{m} of {voxel}"
+    );
 }
 
 #[test]
@@ -100,6 +112,7 @@ fn an_offset_start_that_gets_stuck_falls_back_to_the_voxel_route() {
     };
     assert!(reached >= 4 * 72 && target == 284, "{reached} {target}");
     assert_eq!(start_offset(&c), None);
+    assert_keeps_the_voxel_routes_margin(&c);
     assert!(!c.report.resolutions_tried.is_empty());
     assert_eq!(c.mesh.positions.len(), 284);
     let r = checked(&m, &c);

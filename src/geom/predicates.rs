@@ -9,8 +9,9 @@
 //! larger than their rounding error, and an intersection is never inferred from a distance alone.
 //! The triangle/box overlap test is the separating-axis test of Akenine-Möller (2001).
 
-use super::bvh::Aabb;
+use super::bvh::{Aabb, Bvh};
 use glam::DVec3;
+use rayon::prelude::*;
 use robust::{Coord, Coord3D};
 
 /// A triangle as three corner positions.
@@ -560,6 +561,30 @@ pub fn faces_meet_with(ft: [u32; 3], a: &Tri, fu: [u32; 3], b: &Tri) -> bool {
         }
         _ => true,
     }
+}
+
+/// The pairs of entries of `tris` that meet other than along what they share
+/// ([`faces_meet_with`]; `ids(k)` is entry `k`'s vertex indices), each pair once, in entry
+/// order. `bvh` is a hierarchy whose items are the entries of `tris`.
+pub fn meeting_pairs(
+    bvh: &Bvh,
+    tris: &[Tri],
+    ids: impl Fn(usize) -> [u32; 3] + Sync,
+) -> Vec<[u32; 2]> {
+    (0..tris.len())
+        .into_par_iter()
+        .flat_map_iter(|t| {
+            let mut hits = Vec::new();
+            bvh.visit_overlapping(&tri_aabb(&tris[t]), |u| {
+                let u = u as usize;
+                if u > t && faces_meet_with(ids(t), &tris[t], ids(u), &tris[u]) {
+                    hits.push([t as u32, u as u32]);
+                }
+                true
+            });
+            hits
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -102,28 +102,14 @@ impl MeshIndex {
     /// meet beyond a shared edge or vertex, each pair once. Uses this index's hierarchy; `mesh`
     /// is the mesh it was built from (for the shared corners).
     pub(crate) fn crossing_points(&self, mesh: &TriMesh) -> Vec<DVec3> {
-        let centroid = |t: &Tri| (t[0] + t[1] + t[2]) / 3.0;
-        let corners = |k: usize| mesh.triangles[self.face_of[k] as usize];
-        (0..self.tris.len())
-            .into_par_iter()
-            .flat_map_iter(|k| {
-                let mut hits = Vec::new();
-                self.bvh.visit_overlapping(&tri_aabb(&self.tris[k]), |j| {
-                    let j = j as usize;
-                    if j > k
-                        && predicates::faces_meet_with(
-                            corners(k),
-                            &self.tris[k],
-                            corners(j),
-                            &self.tris[j],
-                        )
-                    {
-                        hits.push((centroid(&self.tris[k]) + centroid(&self.tris[j])) * 0.5);
-                    }
-                    true
-                });
-                hits
-            })
+        let centroid = |k: u32| {
+            let t = &self.tris[k as usize];
+            (t[0] + t[1] + t[2]) / 3.0
+        };
+        let ids = |k: usize| mesh.triangles[self.face_of[k] as usize];
+        predicates::meeting_pairs(&self.bvh, &self.tris, ids)
+            .into_iter()
+            .map(|[a, b]| (centroid(a) + centroid(b)) * 0.5)
             .collect()
     }
 
