@@ -131,9 +131,10 @@ pub use frame::FrameKind;
 pub use genus::{ClosedTunnels, ComponentTopology, GenusSource, Limit, TunnelReport};
 pub use mesh::{facts, ComponentFacts, MeshFacts, MeshIndex, PolyMesh, TriMesh};
 pub use pipeline::{
-    cage, cages, validate_mesh, Cage, CageOptions, CageReport, Error, NestingReport, OffsetStart,
-    Progress, ProgressFn, Resolution, SimplifyReport, Stage, Target, Timings, DEFAULT_MARGIN,
-    DEFAULT_MIN_TUNNEL, DEFAULT_RESOLUTION, MAX_VOXELS, OFFSET_MARGIN,
+    cage, cages, validate_mesh, Cage, CageOptions, CageReport, Error, LocalRefinement,
+    NestingReport, OffsetStart, Progress, ProgressFn, Resolution, SimplifyReport, Stage, Target,
+    Timings, DEFAULT_MARGIN, DEFAULT_MAX_RESOLUTION, DEFAULT_MIN_TUNNEL, DEFAULT_RESOLUTION,
+    MAX_VOXELS, OFFSET_MARGIN,
 };
 pub use tunnels::LocatedTunnel;
 
@@ -171,6 +172,7 @@ pub mod stages {
     pub use crate::simplify::{simplify, SimplifyError, SimplifyStats};
     pub use crate::smooth::{smooth, SmoothOptions, SmoothStats};
     pub use crate::voxel::{
-        mark_features, resolution_from_sparse_factor, voxelize, Field, Grid, Voxel, VoxelCounts,
+        mark_features, resolution_from_sparse_factor, voxelize, Field, Grid, Slab, Voxel,
+        VoxelCounts,
     };
 }

@@ -18,8 +18,8 @@ use crate::offset::{offset_cage, OffsetPlan};
 use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
 use crate::simplify::{simplify, SimplifyError, SimplifyStats};
 use crate::smooth::{smooth, SmoothOptions, SmoothStats};
-use crate::tunnels::{locate_closed_tunnels, LocatedTunnel};
-use crate::voxel::{mark_features, resolution_from_sparse_factor, Grid, VoxelCounts};
+use crate::tunnels::{locate_closed_tunnels, refinement_sites, LocatedTunnel};
+use crate::voxel::{mark_features, resolution_from_sparse_factor, Grid, Slab, VoxelCounts};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
@@ -202,7 +202,10 @@ pub struct CageOptions {
     /// ([`TunnelReport`]). 0 asks for every tunnel up to `max_resolution`. Default value:
     /// 0.005 (half a percent).
     pub min_tunnel: f64,
-    /// Highest resolution the homeomorphic search may reach. Default value: 512.
+    /// Highest resolution the homeomorphic search may reach, as voxels across the mesh's
+    /// longest extent: the uniform search stops earlier when its grid would pass the voxel
+    /// budget, a local refinement ([`LocalRefinement`]) may reach it. Default value:
+    /// [`DEFAULT_MAX_RESOLUTION`] (1024).
     pub max_resolution: usize,
     /// Keep the voxel quads (for Catmull-Clark users) next to the triangles; not with a target.
     /// Default value: false.
@@ -230,8 +233,16 @@ pub const DEFAULT_RESOLUTION: usize = 16;
 pub const MAX_VOXELS: usize = 1 << 28;
 /// Default [`CageOptions::min_tunnel`]: half a percent of the bounding-box diagonal.
 pub const DEFAULT_MIN_TUNNEL: f64 = 0.005;
+/// Default [`CageOptions::max_resolution`].
+pub const DEFAULT_MAX_RESOLUTION: usize = 1024;
 /// Largest grid the homeomorphic search climbs to on its own (about 130 MB of voxel state).
 const SEARCH_VOXELS: usize = 1 << 26;
+/// The resolution from which the homeomorphic search refines the grid only across the
+/// tunnels it closes, rather than everywhere (below it a uniform step is cheap).
+const LOCAL_FROM: usize = 64;
+/// Most rounds of local refinement (each locates the tunnels still closed and splits the
+/// cells across them).
+const LOCAL_ROUNDS: usize = 4;
 
 impl Default for CageOptions {
     fn default() -> Self {
@@ -243,7 +254,7 @@ impl Default for CageOptions {
             smooth_step: 0.5,
             homeomorphic: true,
             min_tunnel: DEFAULT_MIN_TUNNEL,
-            max_resolution: 512,
+            max_resolution: DEFAULT_MAX_RESOLUTION,
             quads: false,
             targets: Vec::new(),
             nested: false,
@@ -572,6 +583,36 @@ pub struct CageReport {
     pub offset_start: OffsetStart,
     /// In a nested sequence, every cage but the finest: how it holds the next finer cage.
     pub nesting: Option<NestingReport>,
+    /// When the homeomorphic search refined its grid only across the tunnels it closed: how.
+    pub local_refinement: Option<LocalRefinement>,
+}
+
+/// What the local refinement of a homeomorphic search did ([`CageReport::local_refinement`]).
+///
+/// From resolution 64 on, when the voxel cage closes some of the mesh's tunnels and they are
+/// found one by one (`crate::tunnels`), the search splits the cells only in slabs through each
+/// tunnel, along the axes its gap runs, until the cells are narrow enough to open it or reach
+/// the finest edge allowed (`min_tunnel`, at most `max_resolution` across the mesh). The grid
+/// stays a tensor-product grid, so the voxels grow with the slabs' widths, not with the cube of
+/// the finest resolution.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[non_exhaustive]
+pub struct LocalRefinement {
+    /// Rounds run.
+    pub rounds: usize,
+    /// Tunnels located and refined across, over all rounds.
+    pub tunnels: usize,
+    /// The coarse resolution refined.
+    pub from_resolution: usize,
+    /// The finest voxel edge reached (absolute).
+    pub finest_voxel: f64,
+    /// The mesh frame's longest extent over the finest voxel edge: the resolution a uniform
+    /// grid of such cells would have.
+    pub effective_resolution: usize,
+    /// Voxels of the refined grid.
+    pub voxels: usize,
+    /// Voxels of a uniform grid of the finest edge over the same box.
+    pub uniform_voxels: f64,
 }
 
 /// How a cage of a nested sequence holds the next finer one ([`CageOptions::nested`]). Its
@@ -914,11 +955,18 @@ struct Run<'a> {
     required: Required,
     /// The finest resolution the homeomorphic search may reach, and what sets it.
     ceiling: (usize, Limit),
+    /// The finest resolution a local refinement may reach (no voxel budget: the slabs are
+    /// narrow), and what sets it.
+    local_ceiling: (usize, Limit),
+    /// Whether the local refinement has run.
+    local_tried: bool,
+    /// Its cage, when it came nearer the mesh's genus than the uniform grid it refined.
+    local_best: Option<Attempt>,
     /// A voxel cage made before the search (the coarse solid), for the search to reuse.
     pending: Option<Attempt>,
-    /// The closed tunnels located at a resolution for a count closed, for the reports of its
-    /// targets.
-    located: Option<(usize, i64, Vec<LocatedTunnel>)>,
+    /// The closed tunnels located on a grid (its dimensions) for a count closed, for the
+    /// reports of its targets.
+    located: Option<([usize; 3], i64, Vec<LocatedTunnel>)>,
     /// Where the mesh's own faces cross (the midpoints of the crossing pairs' centroids),
     /// once asked for.
     crossings: Option<Vec<DVec3>>,
@@ -995,11 +1043,15 @@ impl<'a> Run<'a> {
             resolution: 0,
             required,
             ceiling: (0, Limit::Plain),
+            local_ceiling: (0, Limit::Plain),
+            local_tried: false,
+            local_best: None,
             pending: None,
             located: None,
             crossings: None,
             offset_outcome: OffsetStart::NotTried,
         };
+        run.local_ceiling = run.min_tunnel_resolution();
         run.ceiling = run.search_ceiling();
         Ok(run)
     }
@@ -1008,6 +1060,22 @@ impl<'a> Run<'a> {
     /// tunnel [`CageOptions::min_tunnel`] wide, unless `max_resolution` or the voxel budget
     /// comes first.
     fn search_ceiling(&self) -> (usize, Limit) {
+        if !self.opts.homeomorphic {
+            return (self.first_resolution(), Limit::Plain);
+        }
+        let (mut n, mut limit) = self.local_ceiling;
+        let d = 2.0 * self.opts.voxel_margin();
+        while n > DEFAULT_RESOLUTION && Grid::new(&self.frame, n, d).len() > SEARCH_VOXELS {
+            n = n * 9 / 10;
+            limit = Limit::VoxelBudget;
+        }
+        // The search starts where it starts, even when that is already fine enough.
+        (n.max(self.first_resolution()), limit)
+    }
+
+    /// The resolution whose cells open every tunnel [`CageOptions::min_tunnel`] wide, unless
+    /// `max_resolution` comes first (the plain cage's own resolution when not homeomorphic).
+    fn min_tunnel_resolution(&self) -> (usize, Limit) {
         let opts = self.opts;
         if !opts.homeomorphic {
             return (self.first_resolution(), Limit::Plain);
@@ -1019,17 +1087,11 @@ impl<'a> Run<'a> {
         let d = 2.0 * opts.voxel_margin();
         let lmax = self.frame.extent().max_element();
         let needed = (2.0 + 2.0 * d) * lmax / wanted + 2.0 * d + 0.01;
-        let (mut n, mut limit) = if needed.is_finite() && needed < opts.max_resolution as f64 {
+        if needed.is_finite() && needed < opts.max_resolution as f64 {
             (needed.ceil().max(1.0) as usize, Limit::MinTunnel)
         } else {
             (opts.max_resolution, Limit::MaxResolution)
-        };
-        while n > DEFAULT_RESOLUTION && Grid::new(&self.frame, n, d).len() > SEARCH_VOXELS {
-            n = n * 9 / 10;
-            limit = Limit::VoxelBudget;
         }
-        // The search starts where it starts, even when that is already fine enough.
-        (n.max(self.first_resolution()), limit)
     }
 
     /// Fills in the genus the open and non-manifold parts require, from the voxel cage at the
@@ -1167,6 +1229,7 @@ impl<'a> Run<'a> {
             matches,
             offset: Some(o.distance),
             margin: fraction,
+            refinement: None,
         };
         self.finish(at).map(Some)
     }
@@ -1209,6 +1272,15 @@ impl<'a> Run<'a> {
             if big_enough && !wrong {
                 return self.finish(attempt).map(Some);
             }
+            if wrong && self.may_refine_locally(&attempt) {
+                if let Some(local) = self.refine_locally(&attempt)? {
+                    let big = largest_target == 0 || local.positions.len() >= largest_target;
+                    if local.matches && big {
+                        return self.finish(local).map(Some);
+                    }
+                    self.local_best = Some(local);
+                }
+            }
             if big_enough && best.is_none_or(|(t, _)| short.total() < t) {
                 best = Some((short.total(), n));
             }
@@ -1243,6 +1315,12 @@ impl<'a> Run<'a> {
         last: Attempt,
         best: Option<(i64, usize)>,
     ) -> Result<Vec<Cage>, Error> {
+        if let Some(local) = self.local_best.take() {
+            let nearer = Shortfall::of(&local.topology).total();
+            if best.is_none_or(|(t, _)| nearer < t) {
+                return self.finish(local);
+            }
+        }
         match best {
             Some((_, n)) if n != last.resolution => {
                 self.tried.push(n);
@@ -1259,9 +1337,14 @@ impl<'a> Run<'a> {
         if let Some(at) = self.pending.take_if(|at| at.resolution == n) {
             return Ok(at);
         }
+        let (grid, margin) = self.grid(n, self.opts.voxel_margin())?;
+        self.voxel_cage_on(n, grid, margin)
+    }
+
+    /// The voxel cage on `grid` (of resolution `n`, refined or not) keeping `margin`.
+    fn voxel_cage_on(&mut self, n: usize, grid: Grid, margin: f64) -> Result<Attempt, Error> {
         let clock = Instant::now();
         self.stage(Stage::Voxelize)?;
-        let (grid, margin) = self.grid(n, self.opts.voxel_margin())?;
         let mut field = mark_features(self.mesh, &grid);
         self.tm.voxelize += clock.elapsed().as_secs_f64();
         let clock = Instant::now();
@@ -1310,7 +1393,94 @@ impl<'a> Run<'a> {
             matches,
             offset: None,
             margin: self.opts.voxel_margin(),
+            refinement: None,
         })
+    }
+
+    /// Whether the search should refine `at`'s grid across the tunnels it closes: once per
+    /// run, from [`LOCAL_FROM`], when the cage closes tunnels and has no handles the mesh
+    /// lacks, and finer cells are allowed.
+    fn may_refine_locally(&self, at: &Attempt) -> bool {
+        let short = Shortfall::of(&at.topology);
+        self.opts.homeomorphic
+            && !self.local_tried
+            && at.resolution >= LOCAL_FROM
+            && short.closed > 0
+            && short.extra == 0
+            && self.local_ceiling.0 > at.resolution
+    }
+
+    /// `at`'s grid refined in slabs across the tunnels it closes, round by round, until the
+    /// genus matches, no tunnel is found to refine for, or the cells reach the local ceiling;
+    /// the refined cage nearest the mesh's genus (the first of equals), or `None` when no
+    /// round came nearer than `at`.
+    fn refine_locally(&mut self, at: &Attempt) -> Result<Option<Attempt>, Error> {
+        self.local_tried = true;
+        let fraction = self.opts.voxel_margin();
+        let finest = Grid::new(&self.frame, self.local_ceiling.0, 2.0 * fraction).voxel;
+        let mut best: Option<Attempt> = None;
+        let mut last_total = Shortfall::of(&at.topology).total();
+        let mut report = LocalRefinement {
+            rounds: 0,
+            tunnels: 0,
+            from_resolution: at.resolution,
+            finest_voxel: at.grid.voxel,
+            effective_resolution: at.resolution,
+            voxels: at.grid.len(),
+            uniform_voxels: at.grid.len() as f64,
+        };
+        for round in 0..LOCAL_ROUNDS {
+            let base = best.as_ref().unwrap_or(at);
+            let short = Shortfall::of(&base.topology);
+            let clock = Instant::now();
+            let (mesh, index, frame) = (self.mesh, &self.index, &self.frame);
+            let mut sites = locate_closed_tunnels(mesh, index, frame, &base.grid, short.closed);
+            if sites.is_empty() {
+                sites = refinement_sites(mesh, index, frame, &base.grid);
+            }
+            self.tm.topology += clock.elapsed().as_secs_f64();
+            let slabs = slabs_across(&sites, &base.grid, finest, fraction);
+            let grid = base.grid.refined(&slabs);
+            if grid.dims == base.grid.dims || grid.len() > SEARCH_VOXELS {
+                break;
+            }
+            let Ok(margin) = self.margin_on(&grid, fraction) else {
+                break;
+            };
+            let mut next = self.voxel_cage_on(at.resolution, grid, margin)?;
+            report.rounds = round + 1;
+            report.tunnels += sites.len();
+            let total = Shortfall::of(&next.topology).total();
+            let extra = Shortfall::of(&next.topology).extra;
+            if extra > 0 || total > last_total {
+                break;
+            }
+            if total == last_total && best.is_some() {
+                continue;
+            }
+            last_total = total;
+            next.refinement = Some(self.refinement_figures(&report, &next.grid));
+            let done = next.matches;
+            best = Some(next);
+            if done {
+                break;
+            }
+        }
+        Ok(best
+            .filter(|b| Shortfall::of(&b.topology).total() < Shortfall::of(&at.topology).total()))
+    }
+
+    /// `report` completed with the figures of the refined `grid`.
+    fn refinement_figures(&self, report: &LocalRefinement, grid: &Grid) -> LocalRefinement {
+        let ext = self.frame.extent();
+        let cells = |k: usize| ((ext[k] / grid.voxel).ceil() + 2.0).max(1.0);
+        LocalRefinement {
+            finest_voxel: grid.voxel,
+            effective_resolution: (ext.max_element() / grid.voxel).round() as usize,
+            voxels: grid.len(),
+            uniform_voxels: cells(0) * cells(1) * cells(2),
+            ..report.clone()
+        }
     }
 
     /// The grid at resolution `n` and the absolute margin of `fraction` of its voxel edge,
@@ -1326,6 +1496,13 @@ impl<'a> Run<'a> {
                 limit: MAX_VOXELS,
             });
         }
+        let margin = self.margin_on(&grid, fraction)?;
+        Ok((grid, margin))
+    }
+
+    /// The absolute margin of `fraction` of `grid`'s finest voxel edge, when the coordinates
+    /// resolve it.
+    fn margin_on(&self, grid: &Grid, fraction: f64) -> Result<f64, Error> {
         // Every decision about the gap rounds at a few ulps of the coordinates; the margin must
         // be dozens of them (1e-14 of the magnitude is about 45), or the cage cannot be told
         // apart from the mesh.
@@ -1335,16 +1512,19 @@ impl<'a> Run<'a> {
         if margin < 1e-14 * magnitude {
             return Err(Error::TooSmallForPosition { margin, magnitude });
         }
-        Ok((grid, margin))
+        Ok(margin)
     }
 
     /// Smooths the voxel cage, simplifies it to each target, and checks every cage.
     fn finish(&mut self, mut at: Attempt) -> Result<Vec<Cage>, Error> {
         let opts = self.opts;
         let clock = Instant::now();
-        let sopts = SmoothOptions::for_voxel(at.grid.voxel, at.margin)
+        // On a refined grid the steps and the distance queries scale with the coarse cells,
+        // and the margin with the finest.
+        let mut sopts = SmoothOptions::for_voxel(at.grid.coarsest(), at.margin)
             .with_iterations(opts.smooth_iterations)
             .with_step(opts.smooth_step);
+        sopts.margin = at.margin * at.grid.voxel;
         let margin = sopts.margin;
         // The offset start is the mesh's own surface: nothing to smooth.
         let smoothing = if at.offset.is_some() {
@@ -1446,14 +1626,20 @@ impl<'a> Run<'a> {
         self.count_crossings(&mut closed);
         let b = &self.index.bounds;
         let diagonal = (b.max - b.min).length();
-        let finest = Grid::new(&self.frame, self.ceiling.0, 2.0 * self.opts.voxel_margin());
+        // A refined grid reached past the uniform search's voxel budget.
+        let (ceiling, limited_by) = if at.grid.is_refined() {
+            self.local_ceiling
+        } else {
+            self.ceiling
+        };
+        let finest = Grid::new(&self.frame, ceiling, 2.0 * self.opts.voxel_margin());
         TunnelReport {
             diagonal,
             ceiling_width: opening_width(finest.voxel, finest.dilation),
             required_width: self.opts.min_tunnel * diagonal,
-            opened_width: opening_width(at.grid.voxel, at.grid.dilation),
-            ceiling: self.ceiling.0,
-            limited_by: self.ceiling.1,
+            opened_width: opening_width(at.grid.coarsest(), at.grid.dilation),
+            ceiling,
+            limited_by,
             located: if closed.is_empty() || at.offset.is_some() {
                 Vec::new()
             } else {
@@ -1492,14 +1678,14 @@ impl<'a> Run<'a> {
     /// targets of one run share their fine cage).
     fn located_tunnels(&mut self, at: &Attempt, closed: i64) -> Vec<LocatedTunnel> {
         if let Some((n, c, found)) = &self.located {
-            if (*n, *c) == (at.resolution, closed) {
+            if (*n, *c) == (at.grid.dims, closed) {
                 return found.clone();
             }
         }
         let clock = Instant::now();
         let found = locate_closed_tunnels(self.mesh, &self.index, &self.frame, &at.grid, closed);
         self.tm.topology += clock.elapsed().as_secs_f64();
-        self.located = Some((at.resolution, closed, found.clone()));
+        self.located = Some((at.grid.dims, closed, found.clone()));
         found
     }
 
@@ -1568,6 +1754,7 @@ impl<'a> Run<'a> {
             simplification,
             offset_start: self.offset_outcome,
             nesting: None,
+            local_refinement: at.refinement.clone(),
         };
         Ok(Cage {
             report,
@@ -1625,8 +1812,46 @@ struct Attempt {
     /// The distance of the offset start, when this is the mesh pushed out rather than a
     /// voxel cage.
     offset: Option<f64>,
-    /// The margin its cages keep, in voxel edges of `grid`.
+    /// The margin its cages keep, in voxel edges of `grid`'s finest.
     margin: f64,
+    /// How its grid was refined locally, when it was.
+    refinement: Option<LocalRefinement>,
+}
+
+/// The slabs to split so that the cells across each of `sites` (located tunnels) on `grid` are
+/// narrow enough to open it: a free column of cells needs two cells and both walls' dilation
+/// (`2 * fraction` of a cell each) to fit in its width, and a tenth to spare. Where the cells
+/// already are that narrow (a tunnel still closed after a round is narrower somewhere than
+/// where it was measured), they are halved; none is asked finer than `finest`.
+fn slabs_across(sites: &[LocatedTunnel], grid: &Grid, finest: f64, fraction: f64) -> Vec<Slab> {
+    let open = 0.9 / (2.0 + 4.0 * fraction);
+    sites
+        .iter()
+        .flat_map(|t| {
+            let site = t.site;
+            let wanted = open * t.width;
+            // Across the gaps found, and across the tunnel where its walls are as close (the
+            // gaps of a square hole may all have been measured along one of its sides).
+            let narrow = move |k: usize| site.hi[k] - site.lo[k] <= 2.0 * t.width;
+            (0..3)
+                .filter(move |&k| site.axes[k] || narrow(k))
+                .map(move |axis| {
+                    let (lo, hi) = (site.lo[axis] - wanted, site.hi[axis] + wanted);
+                    let now = grid.longest_cell(axis, lo, hi);
+                    let cell = if now <= wanted * 1.01 {
+                        0.5 * now
+                    } else {
+                        wanted
+                    };
+                    Slab {
+                        axis,
+                        lo,
+                        hi,
+                        cell: cell.max(finest),
+                    }
+                })
+        })
+        .collect()
 }
 
 #[cfg(test)]

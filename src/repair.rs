@@ -17,7 +17,7 @@ use crate::voxel::{Field, Voxel};
 /// Attaches outer voxels at non-manifold edges until there are none; returns how many voxels
 /// were attached.
 pub fn attach_nonmanifold_edges(field: &mut Field) -> usize {
-    let g = field.grid;
+    let g = field.grid.clone();
     let strides = [1usize, g.dims[0], g.dims[0] * g.dims[1]];
     let mut total = 0;
     loop {

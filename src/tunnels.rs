@@ -57,6 +57,21 @@ pub struct LocatedTunnel {
     pub width: f64,
     /// Handles this bridge closes.
     pub count: i64,
+    /// Where in the grid's frame, and across which frame axes the gap runs: what a local
+    /// refinement must split to open it.
+    #[serde(skip)]
+    pub(crate) site: Site,
+}
+
+/// A located tunnel in the frame of its grid.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Site {
+    /// The box of the wall points, frame coordinates.
+    pub(crate) lo: DVec3,
+    pub(crate) hi: DVec3,
+    /// The frame axes some gap of the bridge runs along (at least 0.3 of its length): cells
+    /// narrower along those open it, the others need not change.
+    pub(crate) axes: [bool; 3],
 }
 
 /// A gap voxel: its index, the gap across it and the two wall points.
@@ -77,34 +92,74 @@ pub(crate) fn locate_closed_tunnels(
     grid: &Grid,
     closed: i64,
 ) -> Vec<LocatedTunnel> {
-    // The same solid the voxel cage was extracted from.
-    let mut field = mark_features(mesh, grid);
-    field.flood_fill();
-    attach_nonmanifold_edges(&mut field);
-    let gaps = gap_voxels(&field, mesh, index, frame);
     let mut left = closed;
-    groups(grid, &gaps)
-        .into_iter()
-        .filter_map(|group| {
-            let cells: Vec<usize> = group.iter().map(|&g| gaps[g].voxel).collect();
-            let count = -euler_change(&field, &cells);
-            (count > 0 && count <= left).then(|| {
-                left -= count;
-                located(&gaps, &group, count)
-            })
+    bridges(mesh, index, frame, grid, 1.0)
+        .filter(|t| {
+            let fits = t.count <= left;
+            left -= if fits { t.count } else { 0 };
+            fits
         })
         .collect()
 }
 
+/// Where a local refinement may open the tunnels the voxel solid on `grid` closes: the
+/// bridges found with twice the reach, each opening at least one handle of the solid. The
+/// longer reach also finds tunnels wider than a cell, closed where the feature voxels of both
+/// walls meet; its groups may cut through parts of the mesh thinner than a cell as well and
+/// count more than the cage closes, which costs a refinement only some needless cells.
+pub(crate) fn refinement_sites(
+    mesh: &TriMesh,
+    index: &MeshIndex,
+    frame: &Frame,
+    grid: &Grid,
+) -> Vec<LocatedTunnel> {
+    bridges(mesh, index, frame, grid, 2.0).collect()
+}
+
+/// The groups of gap voxels (within `reach` times half their dilated box's diagonal of two
+/// facing walls) whose removal opens some handle of the voxel solid on `grid`, in the order
+/// of their first voxel.
+fn bridges<'a>(
+    mesh: &TriMesh,
+    index: &MeshIndex,
+    frame: &'a Frame,
+    grid: &Grid,
+    reach: f64,
+) -> impl Iterator<Item = LocatedTunnel> + 'a {
+    // The same solid the voxel cage was extracted from.
+    let mut field = mark_features(mesh, grid);
+    field.flood_fill();
+    attach_nonmanifold_edges(&mut field);
+    let gaps = gap_voxels(&field, mesh, index, frame, reach);
+    let groups = groups(grid, &gaps);
+    groups.into_iter().filter_map(move |group| {
+        let cells: Vec<usize> = group.iter().map(|&g| gaps[g].voxel).collect();
+        let count = -euler_change(&field, &cells);
+        (count > 0).then(|| located(&gaps, &group, count, frame))
+    })
+}
+
 /// The report entry of a group of gaps that closes `count` handles.
-fn located(gaps: &[Gap], group: &[usize], count: i64) -> LocatedTunnel {
+fn located(gaps: &[Gap], group: &[usize], count: i64, frame: &Frame) -> LocatedTunnel {
     let mut lo = DVec3::INFINITY;
     let mut hi = DVec3::NEG_INFINITY;
+    let mut site = Site {
+        lo: DVec3::INFINITY,
+        hi: DVec3::NEG_INFINITY,
+        axes: [false; 3],
+    };
     let mut width = f64::INFINITY;
     for &g in group {
-        for w in gaps[g].walls {
+        let [a, b] = gaps[g].walls.map(|w| frame.to_local(w));
+        let across = (b - a).abs();
+        for k in 0..3 {
+            site.axes[k] |= across[k] >= 0.3 * across.length();
+        }
+        for (w, l) in gaps[g].walls.into_iter().zip([a, b]) {
             lo = lo.min(w);
             hi = hi.max(w);
+            site.lo = site.lo.min(l);
+            site.hi = site.hi.max(l);
         }
         width = width.min(gaps[g].width);
     }
@@ -112,20 +167,30 @@ fn located(gaps: &[Gap], group: &[usize], count: i64) -> LocatedTunnel {
         bounds: [lo.to_array(), hi.to_array()],
         width,
         count,
+        site,
     }
 }
 
-/// The feature voxels of `field` that bridge two facing walls of the mesh, in voxel order.
-fn gap_voxels(field: &Field, mesh: &TriMesh, index: &MeshIndex, frame: &Frame) -> Vec<Gap> {
+/// The feature voxels of `field` that bridge two facing walls of the mesh within `scale` times
+/// their reach, in voxel order.
+fn gap_voxels(
+    field: &Field,
+    mesh: &TriMesh,
+    index: &MeshIndex,
+    frame: &Frame,
+    scale: f64,
+) -> Vec<Gap> {
     let g = &field.grid;
-    // Half the diagonal of the dilated box: the faces that made the voxel a feature voxel.
-    let reach = 0.5 * 3f64.sqrt() * (g.voxel + 2.0 * g.dilation);
     let outward = outward_faces(mesh, index);
     (0..field.kinds.len())
         .into_par_iter()
         .filter(|&v| matches!(field.kinds[v], Voxel::Feature | Voxel::Attached))
         .filter_map(|v| {
-            let centre = frame.to_world(g.corner_local(g.coords(v)) + DVec3::splat(0.5 * g.voxel));
+            let (centre, half) = g.cell_box(g.coords(v));
+            // Half the diagonal of the dilated box: the faces that made the voxel a feature
+            // voxel.
+            let reach = scale * (half + DVec3::splat(g.dilation)).length();
+            let centre = frame.to_world(centre);
             gap_at(index, &outward, centre, reach).map(|(width, walls)| Gap {
                 voxel: v,
                 width,
@@ -315,6 +380,7 @@ mod tests {
             voxel: 1.0,
             dims: [n; 3],
             dilation: 0.0,
+            planes: None,
         };
         let kinds = (0..n * n * n)
             .map(|v| {

@@ -9,6 +9,11 @@
 //! rounding allowance, so a triangle that touches a voxel's face, or comes within the safety
 //! distance of it, always marks it. Hence every point of an outer voxel's closed box is at least
 //! the safety distance from the mesh, which is what the later stages build on.
+//!
+//! Not in the paper: a grid may be refined in slabs ([`Grid::refined`]), its cells no longer all
+//! cubes but still a tensor product of per-axis boundaries, so that the homeomorphic search can
+//! open a small tunnel without making the whole grid finer (the pipeline's local refinement).
+//! The overlap test and the guarantee above are the same, cell box by cell box.
 
 use crate::frame::Frame;
 use crate::geom::predicates::tri_box_overlap;
@@ -17,6 +22,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// Kind of a voxel in the tri-value field. `value()` gives the paper's +1 / 0 / -1.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -43,19 +49,42 @@ impl Voxel {
     }
 }
 
-/// A regular grid of cubic voxels in a mesh frame.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+/// A grid of voxels in a mesh frame: cubic, or refined along some slabs ([`Grid::refined`]).
+///
+/// A grid from [`Grid::new`] has cubes of edge `voxel`. A refined one keeps the same outer
+/// planes and splits the cells of chosen slabs along one axis at a time, so that it stays a
+/// tensor-product grid: every stage that works on voxel indices (fill, repair, extraction,
+/// topology) is unchanged, and only the positions of the cell boundaries differ.
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Grid {
     /// The frame the grid is axis-aligned in.
     pub frame: Frame,
     /// Frame coordinates of the lower corner of voxel `(0, 0, 0)`.
     pub origin: [f64; 3],
-    /// Voxel edge length `w`.
+    /// The finest voxel edge `w` (every edge, on a grid from [`Grid::new`]).
     pub voxel: f64,
     /// Voxels along each frame axis, padding included.
     pub dims: [usize; 3],
     /// Distance by which voxel boxes are dilated in the overlap test (absolute).
     pub dilation: f64,
+    /// The cell boundaries along each axis, as offsets from `origin` (`dims[k] + 1` of them,
+    /// increasing from 0), when refined; `None` when they are `i * voxel`.
+    #[serde(skip)]
+    pub(crate) planes: Option<Arc<[Vec<f64>; 3]>>,
+}
+
+/// A refinement of a grid: along `axis`, every cell that overlaps `[lo, hi]` (frame
+/// coordinates) and is longer than `cell` is split into equal parts no longer than `cell`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Slab {
+    /// The frame axis the cells are split along (0, 1 or 2).
+    pub axis: usize,
+    /// Lower end of the slab, frame coordinates.
+    pub lo: f64,
+    /// Upper end of the slab, frame coordinates.
+    pub hi: f64,
+    /// The longest cell edge wanted in it, positive.
+    pub cell: f64,
 }
 
 impl Grid {
@@ -80,7 +109,73 @@ impl Grid {
             voxel: w,
             dims,
             dilation: dil,
+            planes: None,
         }
+    }
+
+    /// This grid with the cells of `slabs` split, its dilation scaled with its finest edge
+    /// (the dilation stays the same fraction of the finest voxel, so the margin kept by every
+    /// cell is the finest cells' one). The outer planes, and so the padding, do not move.
+    pub fn refined(&self, slabs: &[Slab]) -> Grid {
+        let planes: [Vec<f64>; 3] = [0, 1, 2].map(|k| {
+            let mut out = vec![0.0];
+            for i in 0..self.dims[k] {
+                let (a, b) = (self.plane(k, i), self.plane(k, i + 1));
+                let (lo, hi) = (self.origin[k] + a, self.origin[k] + b);
+                let cell = slabs
+                    .iter()
+                    .filter(|s| s.axis == k && s.lo <= hi && s.hi >= lo && s.cell > 0.0)
+                    .map(|s| s.cell)
+                    .fold(f64::INFINITY, f64::min);
+                // (The rounding of `b - a` must not add a part when the cell divides it.)
+                let parts = if cell < b - a {
+                    ((b - a) / cell * (1.0 - 1e-9)).ceil() as usize
+                } else {
+                    1
+                };
+                out.extend((1..parts).map(|p| a + (b - a) * p as f64 / parts as f64));
+                out.push(b);
+            }
+            out
+        });
+        let dims = [0, 1, 2].map(|k| planes[k].len() - 1);
+        let finest = planes
+            .iter()
+            .flat_map(|p| p.windows(2).map(|w| w[1] - w[0]))
+            .fold(f64::INFINITY, f64::min);
+        Grid {
+            frame: self.frame,
+            origin: self.origin,
+            voxel: finest,
+            dims,
+            dilation: self.dilation * finest / self.voxel,
+            planes: Some(Arc::new(planes)),
+        }
+    }
+
+    /// Whether the grid was refined (its cells are not all cubes of edge `voxel`).
+    pub fn is_refined(&self) -> bool {
+        self.planes.is_some()
+    }
+
+    /// The longest voxel edge.
+    pub fn coarsest(&self) -> f64 {
+        match &self.planes {
+            None => self.voxel,
+            Some(p) => p
+                .iter()
+                .flat_map(|p| p.windows(2).map(|w| w[1] - w[0]))
+                .fold(0.0, f64::max),
+        }
+    }
+
+    /// The longest edge along `axis` of the cells that overlap `[lo, hi]` (frame coordinates).
+    pub fn longest_cell(&self, axis: usize, lo: f64, hi: f64) -> f64 {
+        let o = self.origin[axis];
+        let (a, b) = (self.cell_at(axis, lo - o), self.cell_at(axis, hi - o));
+        (a..=b)
+            .map(|i| self.plane(axis, i + 1) - self.plane(axis, i))
+            .fold(0.0, f64::max)
     }
 
     /// Total voxels.
@@ -107,16 +202,77 @@ impl Grid {
         [i, r % self.dims[1], r / self.dims[1]]
     }
 
+    /// The `i`-th cell boundary along axis `k`, as an offset from the origin.
+    #[inline]
+    fn plane(&self, k: usize, i: usize) -> f64 {
+        match &self.planes {
+            None => i as f64 * self.voxel,
+            Some(p) => p[k][i],
+        }
+    }
+
     /// Frame coordinates of grid corner `(i, j, k)`.
     #[inline]
     pub fn corner_local(&self, c: [usize; 3]) -> DVec3 {
-        DVec3::from(self.origin) + DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * self.voxel
+        match &self.planes {
+            None => {
+                DVec3::from(self.origin)
+                    + DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * self.voxel
+            }
+            Some(_) => {
+                DVec3::from(self.origin)
+                    + DVec3::new(
+                        self.plane(0, c[0]),
+                        self.plane(1, c[1]),
+                        self.plane(2, c[2]),
+                    )
+            }
+        }
+    }
+
+    /// The centre of voxel `c` and its half edges, frame coordinates.
+    #[inline]
+    pub fn cell_box(&self, c: [usize; 3]) -> (DVec3, DVec3) {
+        let o = DVec3::from(self.origin);
+        match &self.planes {
+            None => (
+                o + DVec3::new(c[0] as f64 + 0.5, c[1] as f64 + 0.5, c[2] as f64 + 0.5)
+                    * self.voxel,
+                DVec3::splat(0.5 * self.voxel),
+            ),
+            Some(_) => {
+                let lo = DVec3::new(
+                    self.plane(0, c[0]),
+                    self.plane(1, c[1]),
+                    self.plane(2, c[2]),
+                );
+                let hi = DVec3::new(
+                    self.plane(0, c[0] + 1),
+                    self.plane(1, c[1] + 1),
+                    self.plane(2, c[2] + 1),
+                );
+                (o + (lo + hi) * 0.5, (hi - lo) * 0.5)
+            }
+        }
+    }
+
+    /// The cell along axis `k` holding offset `r` from the origin, clamped into the grid.
+    #[inline]
+    fn cell_at(&self, k: usize, r: f64) -> usize {
+        let last = self.dims[k] - 1;
+        match &self.planes {
+            None => ((r / self.voxel).floor().max(0.0) as usize).min(last),
+            Some(p) => p[k]
+                .partition_point(|&x| x <= r)
+                .saturating_sub(1)
+                .min(last),
+        }
     }
 
     /// The voxel holding a frame-coordinate point, clamped into the grid.
     pub fn voxel_of_local(&self, q: DVec3) -> [usize; 3] {
-        let r = (q - DVec3::from(self.origin)) / self.voxel;
-        [0, 1, 2].map(|k| (r[k].floor().max(0.0) as usize).min(self.dims[k] - 1))
+        let r = q - DVec3::from(self.origin);
+        [0, 1, 2].map(|k| self.cell_at(k, r[k]))
     }
 }
 
@@ -172,7 +328,7 @@ impl Field {
     /// Recomputes `Outer` and `Inner` from the solid voxels (`Feature`, `Attached`) by a
     /// 6-connected flood fill from voxel `(0, 0, 0)`.
     pub fn flood_fill(&mut self) {
-        let g = self.grid;
+        let g = &self.grid;
         for v in self.kinds.iter_mut() {
             if *v == Voxel::Outer {
                 *v = Voxel::Inner;
@@ -231,13 +387,10 @@ pub fn mark_features(mesh: &TriMesh, grid: &Grid) -> Field {
         .map(|&p| grid.frame.to_local(DVec3::from(p)))
         .collect();
     let marks: Vec<AtomicBool> = (0..grid.len()).map(|_| AtomicBool::new(false)).collect();
-    let w = grid.voxel;
     // The rounding allowance: far above the error of the frame transform and of the
     // separating-axis sums, far below any distance that matters.
-    let d = grid.dilation + 1e-9 * w;
-    let half = DVec3::splat(0.5 * w + d);
+    let d = grid.dilation + 1e-9 * grid.voxel;
     let origin = DVec3::from(grid.origin);
-    let dims = grid.dims;
     mesh.triangles.par_chunks(4096).for_each(|chunk| {
         for t in chunk {
             let tri = t.map(|i| local[i as usize]);
@@ -246,8 +399,8 @@ pub fn mark_features(mesh: &TriMesh, grid: &Grid) -> Field {
             }
             let lo_p = tri[0].min(tri[1]).min(tri[2]) - origin - DVec3::splat(d);
             let hi_p = tri[0].max(tri[1]).max(tri[2]) - origin + DVec3::splat(d);
-            let lo = [0, 1, 2].map(|k| ((lo_p[k] / w).floor().max(0.0) as usize).min(dims[k] - 1));
-            let hi = [0, 1, 2].map(|k| ((hi_p[k] / w).floor().max(0.0) as usize).min(dims[k] - 1));
+            let lo = [0, 1, 2].map(|k| grid.cell_at(k, lo_p[k]));
+            let hi = [0, 1, 2].map(|k| grid.cell_at(k, hi_p[k]));
             let single = lo == hi;
             for k in lo[2]..=hi[2] {
                 for j in lo[1]..=hi[1] {
@@ -256,10 +409,9 @@ pub fn mark_features(mesh: &TriMesh, grid: &Grid) -> Field {
                         if marks[idx].load(Ordering::Relaxed) {
                             continue;
                         }
-                        let c =
-                            origin + DVec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * w;
+                        let (c, half) = grid.cell_box([i, j, k]);
                         // A triangle whose dilated box fits in one voxel lies inside it.
-                        if single || tri_box_overlap(c, half, &tri) {
+                        if single || tri_box_overlap(c, half + DVec3::splat(d), &tri) {
                             marks[idx].store(true, Ordering::Relaxed);
                         }
                     }
@@ -277,7 +429,10 @@ pub fn mark_features(mesh: &TriMesh, grid: &Grid) -> Field {
             }
         })
         .collect();
-    Field { grid: *grid, kinds }
+    Field {
+        grid: grid.clone(),
+        kinds,
+    }
 }
 
 /// The paper's resolution from a sparse factor: `n ~ sqrt(V_d * sF / 6)`, at least 2.
@@ -289,6 +444,73 @@ pub fn resolution_from_sparse_factor(vertices: usize, sparse_factor: f64) -> usi
 mod tests {
     use super::*;
     use crate::frame::{frame, FrameKind};
+
+    #[test]
+    fn a_refined_grid_splits_only_its_slabs_and_marks_what_its_boxes_meet() {
+        let m = TriMesh::new(
+            vec![[0.0, 0.0, 0.0], [1.0, 0.2, 0.1], [0.3, 1.0, 0.7]],
+            vec![[0, 1, 2]],
+        );
+        let f = frame(&m, FrameKind::Axis).unwrap();
+        let g0 = Grid::new(&f, 6, 0.1);
+        let w = g0.voxel;
+        let slabs = [
+            Slab {
+                axis: 0,
+                lo: 0.2,
+                hi: 0.5,
+                cell: w / 3.0,
+            },
+            Slab {
+                axis: 2,
+                lo: 0.3,
+                hi: 0.35,
+                cell: w / 4.0,
+            },
+        ];
+        let g = g0.refined(&slabs);
+        assert!(g.is_refined() && !g0.is_refined());
+        assert!(g.dims[0] > g0.dims[0] && g.dims[1] == g0.dims[1] && g.dims[2] > g0.dims[2]);
+        // The outer planes stay; the finest edge is the one asked for, and the dilation the
+        // same fraction of it.
+        assert_eq!(g.corner_local([0; 3]), g0.corner_local([0; 3]));
+        let (far, far0) = (g.corner_local(g.dims), g0.corner_local(g0.dims));
+        assert!((far - far0).abs().max_element() < 1e-12, "{far} {far0}");
+        assert!((g.voxel - w / 4.0).abs() < 1e-12 && (g.coarsest() - w).abs() < 1e-12);
+        assert!((g.dilation / g.voxel - g0.dilation / w).abs() < 1e-12);
+        // Cells meeting a slab are no longer than it asks, and none is much finer.
+        for k in [0, 2] {
+            for i in 0..g.dims[k] {
+                let mut c = [0; 3];
+                c[k] = i;
+                let (centre, half) = g.cell_box(c);
+                let (lo, hi) = (centre[k] - half[k], centre[k] + half[k]);
+                let asked = slabs
+                    .iter()
+                    .filter(|s| s.axis == k && s.lo <= hi && s.hi >= lo)
+                    .map(|s| s.cell)
+                    .fold(w, f64::min);
+                assert!(2.0 * half[k] <= asked * (1.0 + 1e-9), "axis {k} cell {i}");
+                // (A cell split for a slab may lie just outside it.)
+                let finest = slabs.iter().filter(|s| s.axis == k).map(|s| s.cell);
+                let finest = finest.fold(w, f64::min);
+                assert!(2.0 * half[k] > 0.5 * finest, "axis {k} cell {i}");
+                assert_eq!(g.voxel_of_local(centre)[k], i);
+            }
+        }
+        // Brute force: a voxel is feature iff its dilated box meets the triangle.
+        let field = voxelize(&m, &g);
+        let tri = m.tri(0).map(|p| f.to_local(p));
+        let d = g.dilation + 1e-9 * g.voxel;
+        let mut marked = 0;
+        for idx in 0..g.len() {
+            let (c, half) = g.cell_box(g.coords(idx));
+            let want = tri_box_overlap(c, half + DVec3::splat(d), &tri);
+            assert_eq!(field.kinds[idx] == Voxel::Feature, want, "voxel {idx}");
+            marked += want as usize;
+        }
+        assert!(marked > g0.dims[0], "{marked}");
+    }
 
     #[test]
     fn single_triangle_marks_a_closed_neighbourhood() {

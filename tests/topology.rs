@@ -163,12 +163,11 @@ fn the_damaged_bunny_gets_genus_zero_cages_at_250_vertices() {
     assert_eq!(facts(&c.mesh).components, 1);
 }
 
-/// Issue 18's part: two dozen through-holes of 1 % of the part's length (genus 24). Slow
-/// (the default cage needs resolution 260, 17 s; the 1000-vertex one starts from the part's
-/// offset, 22 s): run with `cargo test --release --test topology -- --ignored`.
+/// Issue 18's part: two dozen through-holes of 1 % of the part's length (genus 24). Its
+/// default cage refines the grid of resolution 74 only in slabs across the holes: a uniform
+/// grid opened them at resolution 260, with 94,740 cage vertices in 5.5 s (session 13).
 #[test]
-#[ignore]
-fn a_part_with_two_dozen_small_holes_gets_all_of_them() {
+fn a_part_with_two_dozen_small_holes_gets_all_of_them_by_local_refinement() {
     let plate = common::drilled_plate(100, 60, 5.0, &common::spread_holes(100, 60, 24));
     assert_eq!(facts(&plate).genus, Some(24));
     let c = cage(&plate, &CageOptions::default()).unwrap();
@@ -178,11 +177,68 @@ fn a_part_with_two_dozen_small_holes_gets_all_of_them() {
         "{:?}",
         c.report.resolutions_tried
     );
+    assert!(c.report.topology_matches);
+    let l = c.report.local_refinement.as_ref().expect("refined locally");
+    assert!(
+        c.report.resolution < 100 && l.effective_resolution > 260,
+        "{l:?}"
+    );
+    assert!(l.tunnels >= 24, "{l:?}");
+    // The voxels grow with the slabs, not with the finest resolution's cube.
+    assert!(10 * l.voxels < l.uniform_voxels as usize, "{l:?}");
+    assert!(
+        c.mesh.positions.len() < 40_000,
+        "{}",
+        c.mesh.positions.len()
+    );
+}
+
+/// Issue 18's part at `--target-vertices 1000`: exactly 1000 vertices, genus 24 (from the
+/// part's offset, 22 s when written): run with `cargo test --release --test topology --
+/// --ignored`.
+#[test]
+#[ignore]
+fn a_part_with_two_dozen_small_holes_keeps_them_at_1000_vertices() {
+    let plate = common::drilled_plate(100, 60, 5.0, &common::spread_holes(100, 60, 24));
     let t = cage(&plate, &CageOptions::default().with_target_vertices(1000)).unwrap();
     assert_eq!(t.mesh.positions.len(), 1000);
     assert_eq!(valid_genus(&plate, &t), 24);
     let from_offset = t.report.simplification.as_ref().and_then(|s| s.offset);
     assert!(from_offset.is_some(), "{:?}", t.report.resolutions_tried);
+}
+
+/// A tunnel a uniform grid cannot open within its voxel budget: a 1-wide hole through a
+/// 400 x 400 x 100 block (0.24 % of the diagonal, asked for with `min_tunnel` 0.1 %) needs cells
+/// of under 0.45, about 900 across. The search refines the grid across the hole alone, to an
+/// effective resolution above 1000, on under a million voxels (a uniform grid of those cells:
+/// over 2.6e8); before, the search stopped at the budget with the hole closed.
+#[test]
+fn a_tunnel_under_a_quarter_percent_opens_at_an_effective_resolution_over_1000() {
+    let block = common::holed_block(400.0, 1.0, 100.0);
+    assert_eq!(facts(&block).genus, Some(1));
+    let opts = CageOptions::default().with_min_tunnel(0.001);
+    let c = cage(&block, &opts).unwrap();
+    assert_eq!(valid_genus(&block, &c), 1, "{:?}", c.report.tunnels);
+    assert!(c.report.topology_matches && c.report.tunnels.closed.is_empty());
+    let l = c.report.local_refinement.as_ref().expect("refined locally");
+    assert!(l.effective_resolution > 1000, "{l:?}");
+    assert!(l.voxels < 1_000_000 && l.uniform_voxels > 2.5e8, "{l:?}");
+    // The coarse cells elsewhere: the cage is that of a coarse grid.
+    assert!(
+        c.report.resolution < 100,
+        "{:?}",
+        c.report.resolutions_tried
+    );
+    assert!(
+        c.report.tunnels.opened_width > 4.0,
+        "{:?}",
+        c.report.tunnels
+    );
+    assert!(
+        c.mesh.positions.len() < 40_000,
+        "{}",
+        c.mesh.positions.len()
+    );
 }
 
 /// Issue 18's 24-hole part with the search capped at resolution 128, where its cells are
@@ -294,4 +350,19 @@ fn a_tunnel_shut_by_the_meshs_own_faces_is_reported_with_its_crossings() {
     let t = &c.report.tunnels;
     assert_eq!(t.closed.len(), 1, "the hole is narrower than a cell: {t:?}");
     assert_eq!(t.closed[0].crossings, Some(0));
+}
+
+/// A sphere with a dozen small handles (tori of radii 0.06 and 0.015 half sunk into a unit
+/// sphere: holes about 0.06 across, 1.6 % of the diagonal). Every handle is kept. At
+/// resolution 74 eight holes are narrower than a cell and found as such; the other four,
+/// closed where both walls' feature voxels meet, are found with twice the reach in the second
+/// round (session 13: 50,930 vertices at an effective 221, against 67,122 at uniform 126).
+#[test]
+fn a_sphere_with_a_dozen_small_handles_keeps_every_one() {
+    let m = common::sphere_with_handles(12, 0.06, 0.015);
+    let c = cage(&m, &CageOptions::default()).unwrap();
+    assert!(c.report.topology_matches, "{:?}", c.report.tunnels);
+    assert_eq!(valid_genus(&m, &c), 12);
+    let l = c.report.local_refinement.as_ref().expect("refined locally");
+    assert!(l.rounds >= 2 && c.report.resolution < 100, "{l:?}");
 }

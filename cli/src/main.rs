@@ -178,8 +178,9 @@ struct CageArgs {
     /// (0 asks for every tunnel up to --max-resolution).
     #[arg(long, default_value_t = cagegen::DEFAULT_MIN_TUNNEL)]
     min_tunnel: f64,
-    /// Highest resolution the genus search may reach.
-    #[arg(long, default_value_t = 512)]
+    /// Highest resolution the genus search may reach (voxels across the longest extent; a
+    /// local refinement reaches it across small tunnels).
+    #[arg(long, default_value_t = cagegen::DEFAULT_MAX_RESOLUTION)]
     max_resolution: usize,
     /// Write the voxel quads instead of triangles (for Catmull-Clark users).
     #[arg(long)]
@@ -463,7 +464,13 @@ fn summary_line(input: &Path, r: &cagegen::CageReport) -> String {
     // A target's cage starts from the voxel cage at a resolution, or from the mesh itself.
     let start = match r.simplification.as_ref().and_then(|s| s.offset) {
         Some(_) => "from the mesh offset".to_string(),
-        None => format!("resolution {}", r.resolution),
+        None => match &r.local_refinement {
+            Some(l) => format!(
+                "resolution {}, refined to {} across {} tunnel(s)",
+                r.resolution, l.effective_resolution, l.tunnels
+            ),
+            None => format!("resolution {}", r.resolution),
+        },
     };
     format!(
         "{}: {} cage vertices, {} faces, {}, genus [{}]{}, {}, {:.2} s",

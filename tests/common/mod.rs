@@ -324,6 +324,16 @@ pub fn sphere_with_handles(k: usize, big: f64, small: f64) -> TriMesh {
     m
 }
 
+/// A block `side` x `side` x `height` with one square hole `hole` wide through its middle
+/// (along z): genus 1, 64 triangles, the hole as small beside the block as asked.
+pub fn holed_block(side: f64, hole: f64, height: f64) -> TriMesh {
+    let a = 0.5 * (side - hole);
+    let at = [0.0, a, a + hole, side];
+    mapped(&drilled_plate(3, 3, 1.0, &[(1, 1)]), |p| {
+        [at[p[0] as usize], at[p[1] as usize], p[2] * height]
+    })
+}
+
 /// `m` moved by `f`, point by point (an affine map keeps it outward when its determinant is
 /// positive).
 pub fn mapped(m: &TriMesh, f: impl Fn([f64; 3]) -> [f64; 3]) -> TriMesh {
