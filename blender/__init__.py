@@ -28,7 +28,7 @@ def _settings(cls):
             name="Homeomorphic", default=True,
             description="Raise the resolution until the cage has the genus of the mesh"),
         margin=FloatProperty(
-            name="Margin", default=0.0, min=0.0, max=0.2, precision=3,
+            name="Margin", default=0.0, min=0.0, max=0.2, precision=4,
             description="Smallest gap between cage and mesh, as a fraction of the voxel edge "
                         "(0: cagegen's default, 0.05, or 0.02 for a target above about 280 "
                         "vertices started from the mesh offset)"),

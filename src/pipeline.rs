@@ -550,6 +550,9 @@ pub struct CageReport {
     pub voxel_size: f64,
     /// Absolute margin.
     pub margin: f64,
+    /// The margin in edges of the finest voxel (`margin / voxel_size`): the one asked for, or
+    /// the route's ([`DEFAULT_MARGIN`], [`OFFSET_MARGIN`]).
+    pub margin_voxels: f64,
     /// Voxel counts by kind (after repair).
     pub voxels: VoxelCounts,
     /// Outer voxels attached to fix non-manifold edges.
@@ -1739,6 +1742,7 @@ impl<'a> Run<'a> {
             grid: at.grid.dims,
             voxel_size: at.grid.voxel,
             margin,
+            margin_voxels: at.margin,
             voxels: at.voxels,
             attached_voxels: at.attached,
             split_vertices: at.split,
@@ -1858,6 +1862,39 @@ fn slabs_across(sites: &[LocatedTunnel], grid: &Grid, finest: f64, fraction: f64
 mod tests {
     use super::*;
     use crate::tests::common;
+
+    #[test]
+    fn slabs_run_across_a_tunnel_and_halve_cells_already_as_narrow() {
+        use crate::frame::{frame, FrameKind};
+        use crate::tunnels::Site;
+        // A hole 1 wide along z through a 10-long block: gaps measured along x only, walls
+        // as close along y, far apart along z.
+        let block = common::cuboid([0.0; 3], [10.0, 10.0, 10.0]);
+        let fr = frame(&block, FrameKind::Axis).unwrap();
+        let grid = Grid::new(&fr, 8, 0.1);
+        let site = Site {
+            lo: DVec3::new(4.5, 4.5, 0.0),
+            hi: DVec3::new(5.5, 5.5, 10.0),
+            axes: [true, false, false],
+        };
+        let hole = LocatedTunnel {
+            bounds: [[4.5, 4.5, 0.0], [5.5, 5.5, 10.0]],
+            width: 1.0,
+            count: 1,
+            site,
+        };
+        let wanted = 0.9 / (2.0 + 4.0 * 0.05);
+        let slabs = slabs_across(std::slice::from_ref(&hole), &grid, 1e-3, 0.05);
+        assert_eq!(slabs.iter().map(|s| s.axis).collect::<Vec<_>>(), [0, 1]);
+        assert!(slabs.iter().all(|s| s.cell == wanted && s.lo < 4.5 && s.hi > 5.5));
+        // On the refined grid the cells there are as narrow: the next round halves them, down
+        // to the finest allowed.
+        let fine = grid.refined(&slabs);
+        let again = slabs_across(std::slice::from_ref(&hole), &fine, 1e-3, 0.05);
+        assert!(again.iter().all(|s| s.cell < 0.51 * wanted), "{again:?}");
+        let floor = slabs_across(std::slice::from_ref(&hole), &fine, 0.4, 0.05);
+        assert!(floor.iter().all(|s| s.cell == 0.4), "{floor:?}");
+    }
 
     fn applies(mesh: &TriMesh, opts: &CageOptions) -> bool {
         offset_start_applies(opts, &facts(mesh))

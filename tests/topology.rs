@@ -223,6 +223,12 @@ fn a_tunnel_under_a_quarter_percent_opens_at_an_effective_resolution_over_1000()
     let l = c.report.local_refinement.as_ref().expect("refined locally");
     assert!(l.effective_resolution > 1000, "{l:?}");
     assert!(l.voxels < 1_000_000 && l.uniform_voxels > 2.5e8, "{l:?}");
+    // The margin is the finest cells' everywhere (the checker held the cage to it).
+    let r = &c.report;
+    assert_eq!((r.voxel_size, r.margin_voxels), (l.finest_voxel, 0.05));
+    assert!((r.margin - 0.05 * l.finest_voxel).abs() <= 1e-15 * r.margin);
+    let e = &r.check.enclosure;
+    assert!(e.min_gap >= r.margin && e.margin == r.margin, "{e:?}");
     // The coarse cells elsewhere: the cage is that of a coarse grid.
     assert!(
         c.report.resolution < 100,

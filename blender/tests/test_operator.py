@@ -203,3 +203,35 @@ def test_edit_mode_is_refused(scene):
         _refused("Object Mode")
     finally:
         bpy.ops.object.mode_set(mode='OBJECT')
+
+
+def torus_arrays(major=2.0, minor=0.7, n=72, m=36):
+    """A closed, outward torus around z: n * m vertices (2592 by default)."""
+    i, j = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
+    u, w = 2 * np.pi * i / n, 2 * np.pi * j / m
+    r = major + minor * np.cos(w)
+    v = np.stack([r * np.cos(u), r * np.sin(u), minor * np.sin(w)], -1).reshape(-1, 3)
+    at = lambda a, b: (a % n) * m + (b % m)  # noqa: E731
+    f = [t for a in range(n) for b in range(m)
+         for t in ((at(a, b), at(a + 1, b), at(a + 1, b + 1)),
+                   (at(a, b), at(a + 1, b + 1), at(a, b + 1)))]
+    return v, np.array(f, dtype=np.int32)
+
+
+def test_margin_zero_is_cagegens_own_choice(scene, cagegen):
+    # Above the capped fine start (about 280 vertices) a closed mesh's cage starts from its
+    # offset and keeps 0.02 voxel when no margin is asked for: Margin 0 must give that cage,
+    # not the one at 0.05.
+    obj = add_mesh_object("ring", *torus_arrays())
+    bpy.context.view_layer.update()
+    mesh_v, mesh_f = evaluated(obj)
+    assert bpy.ops.object.cagegen_cage(
+        target_vertices=300, margin=0.0, deform='NONE') == {'FINISHED'}
+    cage_v, _ = cage_arrays(bpy.data.objects["ring_cage"])
+    auto = cagegen.cage(mesh_v, mesh_f, target_vertices=300)
+    assert auto.report["margin_voxels"] == 0.02
+    fixed = cagegen.cage(mesh_v, mesh_f, target_vertices=300, margin=0.05)
+    assert len(cage_v) == 300
+    scale = diagonal(mesh_v)
+    assert np.allclose(cage_v, auto.vertices, atol=1e-6 * scale)
+    assert not np.allclose(cage_v, fixed.vertices, atol=1e-6 * scale)

@@ -125,8 +125,10 @@ def test_margin_none_is_the_librarys_choice():
     assert auto["options"]["margin"] is None
     assert auto["simplification"]["offset"] is not None
     assert auto["margin"] == pytest.approx(0.02 * auto["voxel_size"], rel=1e-9)
+    assert auto["margin_voxels"] == 0.02
     asked = cagegen.cage(v, f, target_vertices=300, margin=0.05).report
     assert asked["margin"] == pytest.approx(0.05 * asked["voxel_size"], rel=1e-9)
+    assert asked["margin_voxels"] == 0.05
 
 
 def test_array_likes(sphere):
