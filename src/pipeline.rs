@@ -965,6 +965,9 @@ struct Run<'a> {
     local_tried: bool,
     /// Its cage, when it came nearer the mesh's genus than the uniform grid it refined.
     local_best: Option<Attempt>,
+    /// Whether it ended with every tunnel still closed found one by one and its cells as fine
+    /// as allowed.
+    local_exhausted: bool,
     /// A voxel cage made before the search (the coarse solid), for the search to reuse.
     pending: Option<Attempt>,
     /// The closed tunnels located on a grid (its dimensions) for a count closed, for the
@@ -1049,6 +1052,7 @@ impl<'a> Run<'a> {
             local_ceiling: (0, Limit::Plain),
             local_tried: false,
             local_best: None,
+            local_exhausted: false,
             pending: None,
             located: None,
             crossings: None,
@@ -1275,6 +1279,9 @@ impl<'a> Run<'a> {
             if big_enough && !wrong {
                 return self.finish(attempt).map(Some);
             }
+            if big_enough && best.is_none_or(|(t, _)| short.total() < t) {
+                best = Some((short.total(), n));
+            }
             if wrong && self.may_refine_locally(&attempt) {
                 if let Some(local) = self.refine_locally(&attempt)? {
                     let big = largest_target == 0 || local.positions.len() >= largest_target;
@@ -1284,10 +1291,9 @@ impl<'a> Run<'a> {
                     self.local_best = Some(local);
                 }
             }
-            if big_enough && best.is_none_or(|(t, _)| short.total() < t) {
-                best = Some((short.total(), n));
-            }
-            if big_enough && n >= range.ceiling {
+            // Every tunnel still closed was found and refined across down to the finest cells
+            // allowed: a uniform grid, no finer than those, opens no more.
+            if big_enough && (n >= range.ceiling || self.local_exhausted) {
                 return self.finish_nearest(attempt, best).map(Some);
             }
             if !big_enough && n >= 1024 {
@@ -1416,7 +1422,8 @@ impl<'a> Run<'a> {
     /// `at`'s grid refined in slabs across the tunnels it closes, round by round, until the
     /// genus matches, no tunnel is found to refine for, or the cells reach the local ceiling;
     /// the refined cage nearest the mesh's genus (the first of equals), or `None` when no
-    /// round came nearer than `at`.
+    /// round came nearer than `at`. Sets `local_exhausted` when it stopped with every tunnel
+    /// still closed found one by one and its cells already the finest allowed.
     fn refine_locally(&mut self, at: &Attempt) -> Result<Option<Attempt>, Error> {
         self.local_tried = true;
         let fraction = self.opts.voxel_margin();
@@ -1438,13 +1445,18 @@ impl<'a> Run<'a> {
             let clock = Instant::now();
             let (mesh, index, frame) = (self.mesh, &self.index, &self.frame);
             let mut sites = locate_closed_tunnels(mesh, index, frame, &base.grid, short.closed);
+            let all_found = sites.iter().map(|t| t.count).sum::<i64>() >= short.closed;
             if sites.is_empty() {
                 sites = refinement_sites(mesh, index, frame, &base.grid);
             }
             self.tm.topology += clock.elapsed().as_secs_f64();
             let slabs = slabs_across(&sites, &base.grid, finest, fraction);
             let grid = base.grid.refined(&slabs);
-            if grid.dims == base.grid.dims || grid.len() > SEARCH_VOXELS {
+            if grid.dims == base.grid.dims {
+                self.local_exhausted = all_found && !sites.is_empty();
+                break;
+            }
+            if grid.len() > SEARCH_VOXELS {
                 break;
             }
             let Ok(margin) = self.margin_on(&grid, fraction) else {
@@ -1630,7 +1642,7 @@ impl<'a> Run<'a> {
         let b = &self.index.bounds;
         let diagonal = (b.max - b.min).length();
         // A refined grid reached past the uniform search's voxel budget.
-        let (ceiling, limited_by) = if at.grid.is_refined() {
+        let (ceiling, limited_by) = if at.grid.is_refined() || self.local_exhausted {
             self.local_ceiling
         } else {
             self.ceiling
@@ -1886,7 +1898,9 @@ mod tests {
         let wanted = 0.9 / (2.0 + 4.0 * 0.05);
         let slabs = slabs_across(std::slice::from_ref(&hole), &grid, 1e-3, 0.05);
         assert_eq!(slabs.iter().map(|s| s.axis).collect::<Vec<_>>(), [0, 1]);
-        assert!(slabs.iter().all(|s| s.cell == wanted && s.lo < 4.5 && s.hi > 5.5));
+        assert!(slabs
+            .iter()
+            .all(|s| s.cell == wanted && s.lo < 4.5 && s.hi > 5.5));
         // On the refined grid the cells there are as narrow: the next round halves them, down
         // to the finest allowed.
         let fine = grid.refined(&slabs);

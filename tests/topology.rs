@@ -247,6 +247,37 @@ fn a_tunnel_under_a_quarter_percent_opens_at_an_effective_resolution_over_1000()
     );
 }
 
+/// A hole too narrow for the finest cells allowed (0.3 wide in a 400-long block; cells of
+/// 400/1024 open 0.86): the local refinement gets there and stops the search, which no uniform
+/// grid could take further, and the report says why and where (before: the uniform search
+/// climbed to its voxel budget, 603, and blamed it, in 10.9 s; now 0.6 s).
+#[test]
+fn a_hole_narrower_than_the_finest_cells_is_reported_without_a_climb_to_the_budget() {
+    let block = common::holed_block(400.0, 0.3, 100.0);
+    let c = cage(&block, &CageOptions::default().with_min_tunnel(0.0)).unwrap();
+    assert_eq!(valid_genus(&block, &c), 0);
+    let t = &c.report.tunnels;
+    assert_eq!(
+        (t.limited_by, t.ceiling),
+        (Limit::MaxResolution, 1024),
+        "{t:?}"
+    );
+    assert!(t.ceiling_width > 0.3 && t.ceiling_width < 1.0, "{t:?}");
+    let tried = &c.report.resolutions_tried;
+    assert!(tried.iter().all(|&n| n < 100), "{tried:?}");
+    let [hole] = &t.located[..] else {
+        panic!("{t:?}")
+    };
+    assert!(
+        (hole.width - 0.3).abs() < 1e-9 && hole.count == 1,
+        "{hole:?}"
+    );
+    assert!(
+        hole.bounds[0][0] >= 199.8 && hole.bounds[1][0] <= 200.2,
+        "{hole:?}"
+    );
+}
+
 /// Issue 18's 24-hole part with the search capped at resolution 128, where its cells are
 /// wider than the holes: the report says where each hole it closes is. Each located tunnel's
 /// walls lie in one hole, no hole twice, one unit wide (the holes' width), and nearly all the
