@@ -237,6 +237,9 @@ pub const DEFAULT_MIN_TUNNEL: f64 = 0.005;
 pub const DEFAULT_MAX_RESOLUTION: usize = 1024;
 /// Largest grid the homeomorphic search climbs to on its own (about 130 MB of voxel state).
 const SEARCH_VOXELS: usize = 1 << 26;
+/// The finest uniform grid the homeomorphic search climbs to (the default `max_resolution`
+/// before local refinement); finer cells come only from a local refinement.
+const UNIFORM_MAX_RESOLUTION: usize = 512;
 /// The resolution from which the homeomorphic search refines the grid only across the
 /// tunnels it closes, rather than everywhere (below it a uniform step is cheap).
 const LOCAL_FROM: usize = 64;
@@ -998,6 +1001,14 @@ fn ask(
     }
 }
 
+/// The uniform cage tried nearest the mesh's genus: its distance, resolution and size.
+#[derive(Clone, Copy)]
+struct Nearest {
+    total: i64,
+    resolution: usize,
+    vertices: usize,
+}
+
 /// Resolutions a search may try: up from `start` to `ceiling` (further only for a target's
 /// vertex count). With `give_up`, a search whose cages never match the mesh's genus returns
 /// nothing rather than the last of them.
@@ -1071,6 +1082,9 @@ impl<'a> Run<'a> {
             return (self.first_resolution(), Limit::Plain);
         }
         let (mut n, mut limit) = self.local_ceiling;
+        if n > UNIFORM_MAX_RESOLUTION {
+            (n, limit) = (UNIFORM_MAX_RESOLUTION, Limit::VoxelBudget);
+        }
         let d = 2.0 * self.opts.voxel_margin();
         while n > DEFAULT_RESOLUTION && Grid::new(&self.frame, n, d).len() > SEARCH_VOXELS {
             n = n * 9 / 10;
@@ -1265,7 +1279,7 @@ impl<'a> Run<'a> {
         let opts = self.opts;
         let mut n = range.start;
         let largest_target = largest_target(opts);
-        let mut best: Option<(i64, usize)> = None;
+        let mut best: Option<Nearest> = None;
         loop {
             self.tried.push(n);
             self.resolution = n;
@@ -1279,8 +1293,12 @@ impl<'a> Run<'a> {
             if big_enough && !wrong {
                 return self.finish(attempt).map(Some);
             }
-            if big_enough && best.is_none_or(|(t, _)| short.total() < t) {
-                best = Some((short.total(), n));
+            if big_enough && best.is_none_or(|b| short.total() < b.total) {
+                best = Some(Nearest {
+                    total: short.total(),
+                    resolution: n,
+                    vertices: attempt.positions.len(),
+                });
             }
             if wrong && self.may_refine_locally(&attempt) {
                 if let Some(local) = self.refine_locally(&attempt)? {
@@ -1288,7 +1306,10 @@ impl<'a> Run<'a> {
                     if local.matches && big {
                         return self.finish(local).map(Some);
                     }
-                    self.local_best = Some(local);
+                    // (Finer cells only add vertices; a target that needs more goes uniform.)
+                    if big {
+                        self.local_best = Some(local);
+                    }
                 }
             }
             // Every tunnel still closed was found and refined across down to the finest cells
@@ -1319,19 +1340,19 @@ impl<'a> Run<'a> {
 
     /// Finishes the coarsest cage tried whose genus is as near the required one as any
     /// (`best`: its distance and resolution), remaking it unless it is `last`.
-    fn finish_nearest(
-        &mut self,
-        last: Attempt,
-        best: Option<(i64, usize)>,
-    ) -> Result<Vec<Cage>, Error> {
+    fn finish_nearest(&mut self, last: Attempt, best: Option<Nearest>) -> Result<Vec<Cage>, Error> {
         if let Some(local) = self.local_best.take() {
-            let nearer = Shortfall::of(&local.topology).total();
-            if best.is_none_or(|(t, _)| nearer < t) {
+            let (total, size) = (
+                Shortfall::of(&local.topology).total(),
+                local.positions.len(),
+            );
+            // As near as the uniform grid's and smaller: the refined cage.
+            if best.is_none_or(|b| (total, size) < (b.total, b.vertices)) {
                 return self.finish(local);
             }
         }
         match best {
-            Some((_, n)) if n != last.resolution => {
+            Some(Nearest { resolution: n, .. }) if n != last.resolution => {
                 self.tried.push(n);
                 self.resolution = n;
                 let attempt = self.voxel_cage(n)?;
@@ -1451,7 +1472,7 @@ impl<'a> Run<'a> {
             }
             self.tm.topology += clock.elapsed().as_secs_f64();
             let slabs = slabs_across(&sites, &base.grid, finest, fraction);
-            let grid = base.grid.refined(&slabs);
+            let grid = base.grid.refined(&slabs, finest);
             if grid.dims == base.grid.dims {
                 self.local_exhausted = all_found && !sites.is_empty();
                 break;
@@ -1470,8 +1491,9 @@ impl<'a> Run<'a> {
             if extra > 0 || total > last_total {
                 break;
             }
+            // The next round would refine the same grid for the same tunnels.
             if total == last_total && best.is_some() {
-                continue;
+                break;
             }
             last_total = total;
             next.refinement = Some(self.refinement_figures(&report, &next.grid));
@@ -1491,7 +1513,11 @@ impl<'a> Run<'a> {
         let cells = |k: usize| ((ext[k] / grid.voxel).ceil() + 2.0).max(1.0);
         LocalRefinement {
             finest_voxel: grid.voxel,
-            effective_resolution: (ext.max_element() / grid.voxel).round() as usize,
+            // The resolution of the uniform grid of that edge (Grid::new's sizing).
+            effective_resolution: (ext.max_element() / grid.voxel
+                + 2.0 * grid.dilation / grid.voxel
+                + 0.01)
+                .round() as usize,
             voxels: grid.len(),
             uniform_voxels: cells(0) * cells(1) * cells(2),
             ..report.clone()
@@ -1903,7 +1929,7 @@ mod tests {
             .all(|s| s.cell == wanted && s.lo < 4.5 && s.hi > 5.5));
         // On the refined grid the cells there are as narrow: the next round halves them, down
         // to the finest allowed.
-        let fine = grid.refined(&slabs);
+        let fine = grid.refined(&slabs, 1e-3);
         let again = slabs_across(std::slice::from_ref(&hole), &fine, 1e-3, 0.05);
         assert!(again.iter().all(|s| s.cell < 0.51 * wanted), "{again:?}");
         let floor = slabs_across(std::slice::from_ref(&hole), &fine, 0.4, 0.05);

@@ -113,10 +113,11 @@ impl Grid {
         }
     }
 
-    /// This grid with the cells of `slabs` split, its dilation scaled with its finest edge
-    /// (the dilation stays the same fraction of the finest voxel, so the margin kept by every
-    /// cell is the finest cells' one). The outer planes, and so the padding, do not move.
-    pub fn refined(&self, slabs: &[Slab]) -> Grid {
+    /// This grid with the cells of `slabs` split, never into parts shorter than `finest`, its
+    /// dilation scaled with its finest edge (the dilation stays the same fraction of the finest
+    /// voxel, so the margin kept by every cell is the finest cells' one). The outer planes, and
+    /// so the padding, do not move.
+    pub fn refined(&self, slabs: &[Slab], finest: f64) -> Grid {
         let planes: [Vec<f64>; 3] = [0, 1, 2].map(|k| {
             let mut out = vec![0.0];
             for i in 0..self.dims[k] {
@@ -129,7 +130,8 @@ impl Grid {
                     .fold(f64::INFINITY, f64::min);
                 // (The rounding of `b - a` must not add a part when the cell divides it.)
                 let parts = if cell < b - a {
-                    ((b - a) / cell * (1.0 - 1e-9)).ceil() as usize
+                    let most = ((b - a) / finest * (1.0 + 1e-9)).floor().max(1.0);
+                    ((b - a) / cell * (1.0 - 1e-9)).ceil().min(most) as usize
                 } else {
                     1
                 };
@@ -468,7 +470,7 @@ mod tests {
                 cell: w / 4.0,
             },
         ];
-        let g = g0.refined(&slabs);
+        let g = g0.refined(&slabs, 0.0);
         assert!(g.is_refined() && !g0.is_refined());
         assert!(g.dims[0] > g0.dims[0] && g.dims[1] == g0.dims[1] && g.dims[2] > g0.dims[2]);
         // The outer planes stay; the finest edge is the one asked for, and the dilation the
@@ -478,6 +480,9 @@ mod tests {
         assert!((far - far0).abs().max_element() < 1e-12, "{far} {far0}");
         assert!((g.voxel - w / 4.0).abs() < 1e-12 && (g.coarsest() - w).abs() < 1e-12);
         assert!((g.dilation / g.voxel - g0.dilation / w).abs() < 1e-12);
+        // A floor on the edge wins over what a slab asks.
+        let floored = g0.refined(&slabs, 0.4 * w);
+        assert!(floored.voxel >= 0.4 * w * (1.0 - 1e-9) && floored.voxel < 0.5 * w + 1e-12);
         // Cells meeting a slab are no longer than it asks, and none is much finer.
         for k in [0, 2] {
             for i in 0..g.dims[k] {

@@ -207,13 +207,13 @@ fn a_part_with_two_dozen_small_holes_keeps_them_at_1000_vertices() {
     assert!(from_offset.is_some(), "{:?}", t.report.resolutions_tried);
 }
 
-/// A tunnel a uniform grid cannot open within its voxel budget: a 1-wide hole through a
+/// A tunnel a uniform grid cannot open within its resolution cap: a 1-wide hole through a
 /// 400 x 400 x 100 block (0.24 % of the diagonal, asked for with `min_tunnel` 0.1 %) needs cells
 /// of under 0.45, about 900 across. The search refines the grid across the hole alone, to an
-/// effective resolution above 1000, on under a million voxels (a uniform grid of those cells:
-/// over 2.6e8); before, the search stopped at the budget with the hole closed.
+/// effective resolution above 900, on under a million voxels (a uniform grid of those cells:
+/// over 2e8); before, the search stopped at resolution 512 with the hole closed.
 #[test]
-fn a_tunnel_under_a_quarter_percent_opens_at_an_effective_resolution_over_1000() {
+fn a_tunnel_under_a_quarter_percent_opens_at_an_effective_resolution_over_900() {
     let block = common::holed_block(400.0, 1.0, 100.0);
     assert_eq!(facts(&block).genus, Some(1));
     let opts = CageOptions::default().with_min_tunnel(0.001);
@@ -221,8 +221,8 @@ fn a_tunnel_under_a_quarter_percent_opens_at_an_effective_resolution_over_1000()
     assert_eq!(valid_genus(&block, &c), 1, "{:?}", c.report.tunnels);
     assert!(c.report.topology_matches && c.report.tunnels.closed.is_empty());
     let l = c.report.local_refinement.as_ref().expect("refined locally");
-    assert!(l.effective_resolution > 1000, "{l:?}");
-    assert!(l.voxels < 1_000_000 && l.uniform_voxels > 2.5e8, "{l:?}");
+    assert!(l.effective_resolution > 900, "{l:?}");
+    assert!(l.voxels < 1_000_000 && l.uniform_voxels > 2e8, "{l:?}");
     // The margin is the finest cells' everywhere (the checker held the cage to it).
     let r = &c.report;
     assert_eq!((r.voxel_size, r.margin_voxels), (l.finest_voxel, 0.05));
@@ -278,15 +278,38 @@ fn a_hole_narrower_than_the_finest_cells_is_reported_without_a_climb_to_the_budg
     );
 }
 
-/// Issue 18's 24-hole part with the search capped at resolution 128, where its cells are
-/// wider than the holes: the report says where each hole it closes is. Each located tunnel's
-/// walls lie in one hole, no hole twice, one unit wide (the holes' width), and nearly all the
-/// closed holes are found (21 of 22 when this was written).
+/// Past `max_resolution` 1024: a 0.5-wide hole in the same block (0.09 % of the diagonal)
+/// needs cells of under 0.23, an effective resolution of about 1800; with `max_resolution`
+/// 2048 the refinement gets there.
+#[test]
+fn a_hole_under_a_tenth_of_a_percent_opens_at_an_effective_resolution_over_1024() {
+    let block = common::holed_block(400.0, 0.5, 100.0);
+    let opts = CageOptions::default()
+        .with_min_tunnel(0.0005)
+        .with_max_resolution(2048);
+    let c = cage(&block, &opts).unwrap();
+    assert_eq!(valid_genus(&block, &c), 1, "{:?}", c.report.tunnels);
+    let l = c.report.local_refinement.as_ref().expect("refined locally");
+    assert!(
+        l.effective_resolution > 1024 && l.effective_resolution <= 2048,
+        "{l:?}"
+    );
+    assert!(l.voxels < 1_000_000, "{l:?}");
+}
+
+/// Issue 18's 24-hole part on a grid of 128, where its cells are wider than the holes: the
+/// report says where each hole it closes is. Each located tunnel's walls lie in one hole, no
+/// hole twice, one unit wide (the holes' width), and nearly all the closed holes are found (21
+/// of 22 when this was written). (The search starts there: from a coarser start, the local
+/// refinement finds no finer cells allowed and the coarsest cage as near is kept.)
 #[test]
 fn the_holes_a_capped_search_closes_are_located_one_by_one() {
     let holes = common::spread_holes(100, 60, 24);
     let plate = common::drilled_plate(100, 60, 5.0, &holes);
-    let c = cage(&plate, &CageOptions::default().with_max_resolution(128)).unwrap();
+    let opts = CageOptions::default()
+        .with_max_resolution(128)
+        .with_resolution(128);
+    let c = cage(&plate, &opts).unwrap();
     let t = &c.report.tunnels;
     let closed: i64 = t.closed.iter().map(|c| c.count).sum();
     assert!(closed > 10, "{t:?}");
