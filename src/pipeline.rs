@@ -604,7 +604,7 @@ pub struct CageReport {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[non_exhaustive]
 pub struct LocalRefinement {
-    /// Rounds run.
+    /// Rounds run up to the cage kept.
     pub rounds: usize,
     /// Tunnels located and refined across, over all rounds.
     pub tunnels: usize,
@@ -1450,16 +1450,8 @@ impl<'a> Run<'a> {
         let fraction = self.opts.voxel_margin();
         let finest = Grid::new(&self.frame, self.local_ceiling.0, 2.0 * fraction).voxel;
         let mut best: Option<Attempt> = None;
-        let mut last_total = Shortfall::of(&at.topology).total();
-        let mut report = LocalRefinement {
-            rounds: 0,
-            tunnels: 0,
-            from_resolution: at.resolution,
-            finest_voxel: at.grid.voxel,
-            effective_resolution: at.resolution,
-            voxels: at.grid.len(),
-            uniform_voxels: at.grid.len() as f64,
-        };
+        let start_total = Shortfall::of(&at.topology).total();
+        let (mut last_total, mut tunnels) = (start_total, 0);
         for round in 0..LOCAL_ROUNDS {
             let base = best.as_ref().unwrap_or(at);
             let short = Shortfall::of(&base.topology);
@@ -1484,11 +1476,10 @@ impl<'a> Run<'a> {
                 break;
             };
             let mut next = self.voxel_cage_on(at.resolution, grid, margin)?;
-            report.rounds = round + 1;
-            report.tunnels += sites.len();
-            let total = Shortfall::of(&next.topology).total();
-            let extra = Shortfall::of(&next.topology).extra;
-            if extra > 0 || total > last_total {
+            tunnels += sites.len();
+            let short = Shortfall::of(&next.topology);
+            let total = short.total();
+            if short.extra > 0 || total > last_total {
                 break;
             }
             // The next round would refine the same grid for the same tunnels.
@@ -1496,19 +1487,26 @@ impl<'a> Run<'a> {
                 break;
             }
             last_total = total;
-            next.refinement = Some(self.refinement_figures(&report, &next.grid));
+            next.refinement =
+                Some(self.refinement_figures(at.resolution, round + 1, tunnels, &next.grid));
             let done = next.matches;
             best = Some(next);
             if done {
                 break;
             }
         }
-        Ok(best
-            .filter(|b| Shortfall::of(&b.topology).total() < Shortfall::of(&at.topology).total()))
+        Ok(best.filter(|b| Shortfall::of(&b.topology).total() < start_total))
     }
 
-    /// `report` completed with the figures of the refined `grid`.
-    fn refinement_figures(&self, report: &LocalRefinement, grid: &Grid) -> LocalRefinement {
+    /// The report of `rounds` of refinement from resolution `from` across `tunnels` (over all
+    /// rounds), which made `grid`.
+    fn refinement_figures(
+        &self,
+        from: usize,
+        rounds: usize,
+        tunnels: usize,
+        grid: &Grid,
+    ) -> LocalRefinement {
         let ext = self.frame.extent();
         let cells = |k: usize| ((ext[k] / grid.voxel).ceil() + 2.0).max(1.0);
         LocalRefinement {
@@ -1520,7 +1518,9 @@ impl<'a> Run<'a> {
                 .round() as usize,
             voxels: grid.len(),
             uniform_voxels: cells(0) * cells(1) * cells(2),
-            ..report.clone()
+            rounds,
+            tunnels,
+            from_resolution: from,
         }
     }
 

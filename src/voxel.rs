@@ -213,7 +213,9 @@ impl Grid {
         }
     }
 
-    /// Frame coordinates of grid corner `(i, j, k)`.
+    /// Frame coordinates of grid corner `(i, j, k)`. (On a uniform grid this and
+    /// [`Grid::cell_box`] keep the formulas, and so the rounding, of the grid before refinement
+    /// existed: its cages are byte-identical.)
     #[inline]
     pub fn corner_local(&self, c: [usize; 3]) -> DVec3 {
         match &self.planes {
