@@ -1902,6 +1902,22 @@ mod tests {
     use crate::tests::common;
 
     #[test]
+    fn the_uniform_climb_stops_at_512_where_a_refinement_may_go_to_max_resolution() {
+        // A flat plate: a uniform grid of 1024 would fit the voxel budget, and every tunnel is
+        // asked for.
+        let plate = common::drilled_plate(30, 20, 0.5, &[(10, 10)]);
+        let opts = CageOptions::default().with_min_tunnel(0.0);
+        let progress = |_: &Progress| ControlFlow::Continue(());
+        let run = Run::prepare(&plate, &opts, &progress, Instant::now()).unwrap();
+        assert_eq!(
+            run.local_ceiling,
+            (DEFAULT_MAX_RESOLUTION, Limit::MaxResolution)
+        );
+        assert_eq!(run.ceiling, (UNIFORM_MAX_RESOLUTION, Limit::VoxelBudget));
+        assert!(Grid::new(&run.frame, DEFAULT_MAX_RESOLUTION, 0.1).len() < SEARCH_VOXELS);
+    }
+
+    #[test]
     fn slabs_run_across_a_tunnel_and_halve_cells_already_as_narrow() {
         use crate::frame::{frame, FrameKind};
         use crate::tunnels::Site;

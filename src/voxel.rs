@@ -141,10 +141,7 @@ impl Grid {
             out
         });
         let dims = [0, 1, 2].map(|k| planes[k].len() - 1);
-        let finest = planes
-            .iter()
-            .flat_map(|p| p.windows(2).map(|w| w[1] - w[0]))
-            .fold(f64::INFINITY, f64::min);
+        let finest = edges(&planes).fold(f64::INFINITY, f64::min);
         Grid {
             frame: self.frame,
             origin: self.origin,
@@ -164,10 +161,7 @@ impl Grid {
     pub fn coarsest(&self) -> f64 {
         match &self.planes {
             None => self.voxel,
-            Some(p) => p
-                .iter()
-                .flat_map(|p| p.windows(2).map(|w| w[1] - w[0]))
-                .fold(0.0, f64::max),
+            Some(p) => edges(p).fold(0.0, f64::max),
         }
     }
 
@@ -278,6 +272,13 @@ impl Grid {
         let r = q - DVec3::from(self.origin);
         [0, 1, 2].map(|k| self.cell_at(k, r[k]))
     }
+}
+
+/// Every cell edge of a refined grid's `planes`, along all three axes.
+fn edges(planes: &[Vec<f64>; 3]) -> impl Iterator<Item = f64> + '_ {
+    planes
+        .iter()
+        .flat_map(|p| p.windows(2).map(|w| w[1] - w[0]))
 }
 
 /// The tri-value field over a grid.
