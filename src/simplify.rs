@@ -432,6 +432,12 @@ impl<'a> Collapses<'a> {
         let mut best = (f64::INFINITY, (Vec::new(), Vec::new()));
         let mut since_best = 0;
         let reach = self.st.reach;
+        // The polish moved every vertex since the refusals were recorded. From here on the
+        // reach only shrinks, and every edit bumps the versions around what it moved, so a
+        // refusal recorded in one round still holds in the next: without it, each round tried
+        // again every edge of a cage at the margin (the elephant at 1000 vertices: 700 refused
+        // tries per round).
+        self.st.refused.clear();
         for _ in 0..=target / REFINE_PER {
             let (Some(far), (fv, dv)) = (self.st.farthest_face(), self.st.farthest_vertex()) else {
                 break;
@@ -449,7 +455,6 @@ impl<'a> Collapses<'a> {
             // No collapse may leave a point farther than the best so far: at the reach, the
             // collapses only trade where the farthest points are for nearer ones.
             self.st.reach = best.0;
-            self.st.refused.clear();
             if dv >= far.1 {
                 // The farthest point is a vertex: merge it into a neighbour, then split where
                 // the cage is farthest to keep the count.
@@ -1255,6 +1260,7 @@ impl<'a> State<'a> {
             let (pu, pv) = (self.pos(u as u32), self.pos(v as u32));
             for p in [pu, (pu + pv) * 0.5] {
                 if self.out_of_reach(&col, p).is_none() && self.collapse_at(&col, p) {
+                    self.touch(u);
                     return true;
                 }
             }
@@ -1276,11 +1282,25 @@ impl<'a> State<'a> {
             self.forget_face(h);
         }
         self.move_inward(m as usize);
-        for w in self.cage.neighbours(m as usize) {
-            self.version[w as usize] += 1;
+        let ring = self.cage.neighbours(m as usize);
+        for &w in &ring {
             self.move_inward(w as usize);
         }
+        self.touch(m as usize);
+        for &w in &ring {
+            self.touch(w as usize);
+        }
         Some(m)
+    }
+
+    /// After vertex `v` moved or its faces changed: bumps the versions of `v` and its
+    /// neighbours, the ends of every edge whose collapse would change a face at `v`, so that
+    /// none of their refusals is trusted any more.
+    fn touch(&mut self, v: usize) {
+        self.version[v] += 1;
+        for w in self.cage.neighbours(v) {
+            self.version[w as usize] += 1;
+        }
     }
 }
 
