@@ -110,9 +110,15 @@ const FIRST_REACH: f64 = 20.0;
 /// 1.1 was looser everywhere.
 const REACH_GROWTH: f64 = 1.02;
 
-/// Rounds of joint descent at each target, each of [`DESCENT_STEPS`] steps and a tightening
-/// pass: the volume settles after about six.
+/// Rounds of joint descent at each target, at most, each of [`DESCENT_STEPS`] steps and a
+/// tightening pass: the volume settles after about six.
 const DESCENT_ROUNDS: usize = 6;
+
+/// A round of joint descent that lowers the volume by less than this fraction ends the descent.
+/// At 1000 vertices the last rounds gain 0.3 to 1e-4 each (the Kitten: 0.0007 of volume ratio
+/// over five rounds), at about 0.45 s a round; at 250 the rounds before the last gain more.
+/// 5e-4 stopped the Kitten at 250 early, looser than Nested Cages.
+const DESCENT_GAIN: f64 = 2e-4;
 
 /// Steps of a round of joint descent.
 const DESCENT_STEPS: usize = 5;
@@ -512,8 +518,14 @@ impl<'a> Collapses<'a> {
         }
         // Moving vertices together frees what single moves cannot: a face at the margin
         // turns about its contact while its corners move in and out.
+        let mut volume = st.volume();
         for _ in 0..DESCENT_ROUNDS {
             stats.moves += st.descend(DESCENT_STEPS) + st.tighten(1);
+            let now = st.volume();
+            if now > volume * (1.0 - DESCENT_GAIN) {
+                break;
+            }
+            volume = now;
         }
         st.keep_shape = true;
         for _ in 0..SHAPE_ROUNDS {
