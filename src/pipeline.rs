@@ -16,7 +16,7 @@ use crate::mesh::MeshIndex;
 use crate::mesh::{facts, MeshFacts, NormalWeights, TriMesh};
 use crate::offset::{offset_cage, OffsetPlan};
 use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
-use crate::simplify::{simplify, SimplifyError, SimplifyStats};
+use crate::simplify::{simplify_within, SimplifyError, SimplifyStats, FIRST_REACH};
 use crate::smooth::{smooth, SmoothOptions, SmoothStats};
 use crate::tunnels::{locate_closed_tunnels, refinement_sites, LocatedTunnel};
 use crate::voxel::{mark_features, resolution_from_sparse_factor, Grid, Slab, VoxelCounts};
@@ -1639,11 +1639,14 @@ impl<'a> Run<'a> {
                 .is_ok()
         };
         let mut snapshots = Vec::new();
-        let stats = simplify(
+        // The first reach is about a voxel: a coarse one on a refined grid, where the margin
+        // is the finest cells'.
+        let reach = FIRST_REACH * margin * (at.grid.coarsest() / at.grid.voxel);
+        let stats = simplify_within(
             &at.positions,
             &at.triangles,
             &self.index,
-            margin,
+            (margin, reach),
             targets,
             &keep_going,
             |t, p, f| snapshots.push((t, p, f)),

@@ -101,7 +101,7 @@ const DIST_WEIGHT: f64 = 1.0;
 
 /// The first reach, in margins: about a voxel edge at the default margin, where the fine
 /// cage stands about half a voxel off the mesh.
-const FIRST_REACH: f64 = 20.0;
+pub(crate) const FIRST_REACH: f64 = 20.0;
 
 /// Factor the reach grows by when nothing collapses within it: slow growth keeps the cage from
 /// webbing across the gaps between limbs, which it does once the reach spans them. From a fine
@@ -252,9 +252,35 @@ pub fn simplify(
     margin: f64,
     targets: &[usize],
     keep_going: &(dyn Fn(usize) -> bool + Sync),
+    at_target: impl FnMut(usize, Vec<DVec3>, Vec<[u32; 3]>),
+) -> Result<SimplifyStats, SimplifyError> {
+    let reach = FIRST_REACH * margin;
+    simplify_within(
+        positions,
+        triangles,
+        index,
+        (margin, reach),
+        targets,
+        keep_going,
+        at_target,
+    )
+}
+
+/// [`simplify`] with the first reach given, absolute, beside the margin: `FIRST_REACH` times
+/// the margin suits a cage whose faces stand about a voxel from the mesh, but a cage from a
+/// locally refined grid keeps the margin of its finest cells while most of it stands about a
+/// coarse cell off (a block refined from 5.4 to 0.39: 1.1 million refused collapses while the
+/// reach grew 130 times by [`REACH_GROWTH`]).
+pub(crate) fn simplify_within(
+    positions: &[DVec3],
+    triangles: &[[u32; 3]],
+    index: &MeshIndex,
+    (margin, reach): (f64, f64),
+    targets: &[usize],
+    keep_going: &(dyn Fn(usize) -> bool + Sync),
     mut at_target: impl FnMut(usize, Vec<DVec3>, Vec<[u32; 3]>),
 ) -> Result<SimplifyStats, SimplifyError> {
-    let mut run = Collapses::new(positions, triangles, index, margin);
+    let mut run = Collapses::new(positions, triangles, index, margin, reach);
     let mut targets: Vec<usize> = targets.to_vec();
     targets.sort_unstable_by(|a, b| b.cmp(a));
     for &target in &targets {
@@ -292,8 +318,9 @@ impl<'a> Collapses<'a> {
         triangles: &[[u32; 3]],
         index: &'a MeshIndex,
         margin: f64,
+        reach: f64,
     ) -> Collapses<'a> {
-        let st = State::new(positions, triangles, index, margin);
+        let st = State::new(positions, triangles, index, margin, reach);
         let mut heap: EdgeHeap = BinaryHeap::new();
         for t in triangles {
             for k in 0..3 {
@@ -536,7 +563,15 @@ impl<'a> Collapses<'a> {
 }
 
 impl<'a> State<'a> {
-    fn new(positions: &[DVec3], triangles: &[[u32; 3]], index: &'a MeshIndex, margin: f64) -> Self {
+    /// The state of the cage (`positions`, `triangles`) kept `margin` from the mesh, whose
+    /// collapses first stay within `reach` of it (both absolute).
+    fn new(
+        positions: &[DVec3],
+        triangles: &[[u32; 3]],
+        index: &'a MeshIndex,
+        margin: f64,
+        reach: f64,
+    ) -> Self {
         let nv = positions.len();
         let mut quadric = vec![Quadric::default(); nv];
         for t in triangles {
@@ -550,14 +585,14 @@ impl<'a> State<'a> {
             }
         }
         // Clearance queries look about a voxel beyond the margin, as the smoothing's do.
-        let tol = Tolerances::new(margin, FIRST_REACH * margin);
+        let tol = Tolerances::new(margin, reach);
         State {
             cage: GuardedCage::new(positions, triangles, index, tol),
             version: vec![0; nv],
             quadric,
             index,
             allow_outward: false,
-            reach: FIRST_REACH * margin,
+            reach,
             diagonal: (index.bounds.max - index.bounds.min).length(),
             refused: std::collections::HashMap::new(),
             face_term: vec![f64::NAN; triangles.len()],
@@ -1428,7 +1463,7 @@ mod tests {
         let mesh = torus(64, 24);
         let (pos, tris, margin) = voxel_cage(&mesh);
         let index = MeshIndex::new(&mesh);
-        let mut st = State::new(&pos, &tris, &index, margin);
+        let mut st = State::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
         let before = st.volume();
         let moved = st.descend(DESCENT_STEPS);
         assert!(moved > 0);
@@ -1473,14 +1508,14 @@ mod tests {
         let mesh = torus(64, 24);
         let (pos, tris, margin) = voxel_cage(&mesh);
         let index = MeshIndex::new(&mesh);
-        let mut run = Collapses::new(&pos, &tris, &index, margin);
+        let mut run = Collapses::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
         let go = |_: usize| true;
         run.collapse_to(60, &go).unwrap();
         run.polish();
         let before = farthest(&mut run.st);
         let (p, t) = run.refine(60, &go).unwrap();
         assert_eq!(p.len(), 60);
-        let mut after = State::new(&p, &t, &index, margin);
+        let mut after = State::new(&p, &t, &index, margin, FIRST_REACH * margin);
         assert!(
             farthest(&mut after) <= before,
             "{} > {before}",

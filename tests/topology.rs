@@ -278,6 +278,22 @@ fn a_hole_narrower_than_the_finest_cells_is_reported_without_a_climb_to_the_budg
     );
 }
 
+/// A cage simplified from a refined grid keeps the margin of its finest cells but stands
+/// about a coarse cell off the mesh elsewhere, and its first reach is a coarse cell's: a
+/// 4-wide hole through the block, refined from 96 to 288, at 300 vertices. With the reach of a
+/// finest cell, 505,363 collapses were refused for 29,893 done (10.9 s of simplification).
+#[test]
+fn a_cage_from_a_refined_grid_simplifies_without_a_storm_of_refusals() {
+    let block = common::holed_block(400.0, 4.0, 100.0);
+    let c = cage(&block, &CageOptions::default().with_target_vertices(300)).unwrap();
+    assert_eq!(c.mesh.positions.len(), 300);
+    assert_eq!(valid_genus(&block, &c), 1, "{:?}", c.report.tunnels);
+    let l = c.report.local_refinement.as_ref().expect("refined locally");
+    assert!(l.effective_resolution >= 2 * l.from_resolution, "{l:?}");
+    let s = c.report.simplification.as_ref().expect("simplified").stats;
+    assert!(s.refused < s.collapses, "{s:?}");
+}
+
 /// Past `max_resolution` 1024: a 0.5-wide hole in the same block (0.09 % of the diagonal)
 /// needs cells of under 0.23, an effective resolution of about 1800; with `max_resolution`
 /// 2048 the refinement gets there.
