@@ -157,12 +157,11 @@ pub fn seg_tri_intersect(p: DVec3, q: DVec3, t: &Tri) -> bool {
     if (sp > 0.0 && sq > 0.0) || (sp < 0.0 && sq < 0.0) {
         return false;
     }
-    let Some(axis) = nondegenerate_axis(t) else {
-        return (0..3).any(|i| seg_seg_intersect(p, q, t[i], t[(i + 1) % 3]));
-    };
     if sp == 0.0 && sq == 0.0 {
-        let t2 = [proj(t[0], axis), proj(t[1], axis), proj(t[2], axis)];
-        return seg_tri_2d(proj(p, axis), proj(q, axis), t2);
+        return seg_tri_in_plane(p, q, t);
+    }
+    if nondegenerate_axis(t).is_none() {
+        return (0..3).any(|i| seg_seg_intersect(p, q, t[i], t[(i + 1) % 3]));
     }
     // The segment meets the plane in one point; it lies in the triangle exactly when the line
     // pq passes through the closed triangle.
@@ -171,6 +170,17 @@ pub fn seg_tri_intersect(p: DVec3, q: DVec3, t: &Tri) -> bool {
         orient3d(p, q, t[1], t[2]),
         orient3d(p, q, t[2], t[0]),
     )
+}
+
+/// [`seg_tri_intersect`] for a segment `pq` in the plane of `t` (both ends at zero
+/// orientation): a test in the projection that keeps `t` a triangle, or of `t`'s edges when it
+/// is degenerate.
+fn seg_tri_in_plane(p: DVec3, q: DVec3, t: &Tri) -> bool {
+    let Some(axis) = nondegenerate_axis(t) else {
+        return (0..3).any(|i| seg_seg_intersect(p, q, t[i], t[(i + 1) % 3]));
+    };
+    let t2 = [proj(t[0], axis), proj(t[1], axis), proj(t[2], axis)];
+    seg_tri_2d(proj(p, axis), proj(q, axis), t2)
 }
 
 /// Whether two closed segments in 3D share a point, exactly.
@@ -222,14 +232,25 @@ pub fn tri_tri_intersect_shared_vertex(a: &Tri, b: &Tri) -> bool {
     // When the other two corners of one triangle lie strictly on one side of the other's
     // plane, that plane meets the first triangle only at the shared vertex: nothing else can
     // be common. This settles most neighbouring faces with two determinants.
-    let strictly_one_side = |p: &Tri, q: &Tri| {
-        let (s1, s2) = (
+    let sides = |p: &Tri, q: &Tri| {
+        (
             orient3d(p[0], p[1], p[2], q[1]),
             orient3d(p[0], p[1], p[2], q[2]),
-        );
-        (s1 > 0.0 && s2 > 0.0) || (s1 < 0.0 && s2 < 0.0)
+        )
     };
-    if strictly_one_side(b, a) || strictly_one_side(a, b) {
+    let strictly_one_side = |(s1, s2): (f64, f64)| (s1 > 0.0 && s2 > 0.0) || (s1 < 0.0 && s2 < 0.0);
+    let of_a = sides(b, a);
+    if strictly_one_side(of_a) {
+        return false;
+    }
+    // Coplanar faces (flat parts of a cage, where every one of these determinants is an exact
+    // zero and the slowest to get): `a` lies in the plane `b` spans, so `b`'s corners are on
+    // `a`'s plane too, and the tests below reduce to tests in that plane without the four
+    // determinants they would compute again.
+    if of_a == (0.0, 0.0) && nondegenerate_axis(b).is_some() {
+        return seg_tri_in_plane(a[1], a[2], b) || seg_tri_in_plane(b[1], b[2], a);
+    }
+    if strictly_one_side(sides(a, b)) {
         return false;
     }
     seg_tri_intersect(a[1], a[2], b) || seg_tri_intersect(b[1], b[2], a)
@@ -677,6 +698,53 @@ mod tests {
             DVec3::Y,
             DVec3::new(0.3, 0.4, 1e-300)
         ));
+    }
+
+    /// The shared-vertex test as it was before its coplanar shortcut: every determinant.
+    fn shared_vertex_without_shortcut(a: &Tri, b: &Tri) -> bool {
+        let strictly_one_side = |p: &Tri, q: &Tri| {
+            let (s1, s2) = (
+                orient3d(p[0], p[1], p[2], q[1]),
+                orient3d(p[0], p[1], p[2], q[2]),
+            );
+            (s1 > 0.0 && s2 > 0.0) || (s1 < 0.0 && s2 < 0.0)
+        };
+        if strictly_one_side(b, a) || strictly_one_side(a, b) {
+            return false;
+        }
+        seg_tri_intersect(a[1], a[2], b) || seg_tri_intersect(b[1], b[2], a)
+    }
+
+    #[test]
+    fn the_coplanar_shortcut_agrees_with_every_determinant() {
+        // Pairs sharing the origin with corners on a small lattice of a tilted plane (z = x + 2y,
+        // exact in floats) and off it: collinear edges, degenerate triangles, touching and
+        // overlapping sectors all come up.
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = |n: i64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % (2 * n as u64 + 1)) as i64 - n
+        };
+        let (mut coplanar, mut meeting) = (0, 0);
+        for _ in 0..20_000 {
+            let mut corner = || {
+                let (x, y) = (next(3) as f64, next(3) as f64);
+                let off = if next(4) == 0 { next(1) as f64 } else { 0.0 };
+                DVec3::new(x, y, x + 2.0 * y + off)
+            };
+            let (a1, a2, b1, b2) = (corner(), corner(), corner(), corner());
+            let (a, b) = ([DVec3::ZERO, a1, a2], [DVec3::ZERO, b1, b2]);
+            if [a1, a2].iter().any(|p| [DVec3::ZERO, b1, b2].contains(p)) {
+                continue;
+            }
+            let now = tri_tri_intersect_shared_vertex(&a, &b);
+            assert_eq!(now, shared_vertex_without_shortcut(&a, &b), "{a:?} {b:?}");
+            coplanar += usize::from(orient3d(b[0], b[1], b[2], a1) == 0.0);
+            meeting += usize::from(now);
+        }
+        assert!(coplanar > 5_000 && meeting > 1_000, "{coplanar} {meeting}");
     }
 
     #[test]
