@@ -4,7 +4,10 @@
 //! extent along each axis. The paper takes the principal axes of the vertex positions, which
 //! follow the tessellation (a densely meshed ear pulls the axes toward it); here the covariance
 //! is the exact second moment of the surface, each triangle weighted by its area, so the frame
-//! depends on the shape only. `FrameKind::Axis` keeps the world axes.
+//! depends on the shape only. Where two principal moments are equal up to rounding (a part with
+//! a square or round cross-section), the axes in their plane are decided by rounding alone; there
+//! the frame turns to the directions the faces' normals favour four-fold, which lines a machined
+//! part's grid up with its sides. `FrameKind::Axis` keeps the world axes.
 
 use crate::mesh::TriMesh;
 use glam::{DMat3, DVec3};
@@ -79,7 +82,7 @@ pub fn frame(mesh: &TriMesh, kind: FrameKind) -> Option<Frame> {
         FrameKind::Axis => DMat3::IDENTITY,
         FrameKind::Pca => {
             let cov = second * (1.0 / area) - outer(mean);
-            principal_axes(cov)
+            settle_equal_moments(mesh, cov, principal_axes(cov))
         }
     };
     let origin = c0 + mean;
@@ -168,6 +171,55 @@ fn sort_axes(f: &mut Frame, lo: DVec3, hi: DVec3) {
     }
     f.min = mn;
     f.max = mx;
+}
+
+/// Principal moments closer than this, relative to the largest, are equal up to the rounding
+/// of the sums (a 400 x 400 x 100 block turned at random: 6e-16; the shared torus, round but
+/// tessellated: 1.3e-8, left as it is).
+const EQUAL_MOMENTS: f64 = 1e-10;
+
+/// Below this fraction of the faces' in-plane area, the four-fold sum of
+/// [`settle_equal_moments`] favours no sides (round parts, evenly spread handles).
+const FOUR_FOLD: f64 = 0.05;
+
+/// `axes` (principal axes of `cov`, as columns), with two whose moments are equal
+/// ([`EQUAL_MOMENTS`]) turned within their plane to the directions the faces' normals favour
+/// four-fold (a machined part's sides): the angle of the sum over faces of `w e^{4 i phi}`, where
+/// `phi` is the angle of a face's area vector in that plane and `w` its length there. When that
+/// sum is small beside the sum of the `w` ([`FOUR_FOLD`]: no such sides), the axes stay.
+fn settle_equal_moments(mesh: &TriMesh, cov: DMat3, axes: DMat3) -> DMat3 {
+    let e = [axes.x_axis, axes.y_axis, axes.z_axis];
+    let moment = e.map(|v| v.dot(cov * v));
+    let top = moment.iter().fold(0.0f64, |m, &x| m.max(x.abs()));
+    let Some((i, j)) = [(0, 1), (0, 2), (1, 2)]
+        .into_iter()
+        .find(|&(i, j)| (moment[i] - moment[j]).abs() <= EQUAL_MOMENTS * top)
+    else {
+        return axes;
+    };
+    let (u, v, n) = (e[i], e[j], e[3 - i - j]);
+    let (mut re, mut im, mut total) = (0.0, 0.0, 0.0);
+    for t in 0..mesh.triangles.len() {
+        let [a, b, c] = mesh.tri(t);
+        let area = (b - a).cross(c - a);
+        let (x, y) = (area.dot(u), area.dot(v));
+        let w = x.hypot(y);
+        if !(w > 0.0 && w.is_finite()) {
+            continue;
+        }
+        // cos 4 phi and sin 4 phi from the unit direction (x, y) / w.
+        let (c1, s1) = (x / w, y / w);
+        let (c2, s2) = (c1 * c1 - s1 * s1, 2.0 * c1 * s1);
+        re += w * (c2 * c2 - s2 * s2);
+        im += w * (2.0 * c2 * s2);
+        total += w;
+    }
+    if re.hypot(im) <= FOUR_FOLD * total {
+        return axes;
+    }
+    let theta = 0.25 * im.atan2(re);
+    let side = (u * theta.cos() + v * theta.sin()).normalize();
+    DMat3::from_cols(side, n.cross(side), n)
 }
 
 fn outer(v: DVec3) -> DMat3 {
@@ -265,6 +317,28 @@ mod tests {
         // Round trip.
         let p = DVec3::new(1.0, 2.0, 3.0);
         assert!((f.to_world(f.to_local(p)) - p).length() < 1e-9);
+    }
+
+    /// A box with a square cross-section has two equal principal moments, so any axes in
+    /// that plane are principal: the frame takes the box's own sides.
+    #[test]
+    fn equal_moments_take_the_sides_of_a_part() {
+        for (k, angle) in [0.3f64, 0.7, 1.1, 2.0].into_iter().enumerate() {
+            let axis = DVec3::new(1.0, 2.0 + k as f64, 3.0).normalize();
+            let rot = DMat3::from_axis_angle(axis, angle);
+            let m = box_mesh(DVec3::new(2.0, 2.0, 0.5), rot, DVec3::new(1e3, -5.0, 2.0));
+            let f = frame(&m, FrameKind::Pca).unwrap();
+            let ext = f.extent();
+            assert!(
+                (ext - DVec3::new(4.0, 4.0, 1.0)).abs().max_element() < 1e-9,
+                "{angle}: {ext}"
+            );
+            for a in f.axes {
+                let a = DVec3::from(a);
+                let along = [rot.x_axis, rot.y_axis, rot.z_axis].map(|e| e.dot(a).abs());
+                assert!(along.iter().any(|&d| (d - 1.0).abs() < 1e-9), "{along:?}");
+            }
+        }
     }
 
     #[test]

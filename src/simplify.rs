@@ -280,7 +280,7 @@ pub(crate) fn simplify_within(
     keep_going: &(dyn Fn(usize) -> bool + Sync),
     mut at_target: impl FnMut(usize, Vec<DVec3>, Vec<[u32; 3]>),
 ) -> Result<SimplifyStats, SimplifyError> {
-    let mut run = Collapses::new(positions, triangles, index, margin, reach);
+    let mut run = Collapses::new(State::new(positions, triangles, index, margin, reach));
     let mut targets: Vec<usize> = targets.to_vec();
     targets.sort_unstable_by(|a, b| b.cmp(a));
     for &target in &targets {
@@ -312,17 +312,10 @@ struct Collapses<'a> {
 }
 
 impl<'a> Collapses<'a> {
-    /// The cage with every edge queued.
-    fn new(
-        positions: &[DVec3],
-        triangles: &[[u32; 3]],
-        index: &'a MeshIndex,
-        margin: f64,
-        reach: f64,
-    ) -> Collapses<'a> {
-        let st = State::new(positions, triangles, index, margin, reach);
+    /// The cage of `st` with every edge queued.
+    fn new(st: State<'a>) -> Collapses<'a> {
         let mut heap: EdgeHeap = BinaryHeap::new();
-        for t in triangles {
+        for t in st.cage.triangles() {
             for k in 0..3 {
                 let (u, v) = (t[k], t[(k + 1) % 3]);
                 if u < v {
@@ -1508,7 +1501,13 @@ mod tests {
         let mesh = torus(64, 24);
         let (pos, tris, margin) = voxel_cage(&mesh);
         let index = MeshIndex::new(&mesh);
-        let mut run = Collapses::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
+        let mut run = Collapses::new(State::new(
+            &pos,
+            &tris,
+            &index,
+            margin,
+            FIRST_REACH * margin,
+        ));
         let go = |_: usize| true;
         run.collapse_to(60, &go).unwrap();
         run.polish();

@@ -294,6 +294,33 @@ fn a_cage_from_a_refined_grid_simplifies_without_a_storm_of_refusals() {
     assert!(s.refused < s.collapses, "{s:?}");
 }
 
+/// The 4-wide-hole block turned 30 degrees about z and 20 about x. Its square cross-section
+/// gives two equal principal moments, so the frame's axes in that plane were left to rounding
+/// and the grid met the hole's walls on the slant: the refinement's slabs never opened it (a
+/// cage of genus 0 at resolution 16). The frame now takes the block's own sides, and the hole
+/// opens as in the block that is not turned.
+#[test]
+fn a_turned_block_opens_its_hole_by_local_refinement() {
+    let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    let (c2, s2) = (20f64.to_radians().cos(), 20f64.to_radians().sin());
+    let block = common::mapped(&common::holed_block(400.0, 4.0, 100.0), |[x, y, z]| {
+        let (x, y) = (c * x - s * y, s * x + c * y);
+        [x, c2 * y - s2 * z, s2 * y + c2 * z]
+    });
+    assert_eq!(facts(&block).genus, Some(1));
+    let opts = CageOptions::default().with_min_tunnel(0.004);
+    let c = cage(&block, &opts).unwrap();
+    assert_eq!(valid_genus(&block, &c), 1, "{:?}", c.report.tunnels);
+    assert!(c.report.topology_matches);
+    let l = c.report.local_refinement.as_ref().expect("refined locally");
+    assert!(c.report.resolution < 100 && l.tunnels == 1, "{l:?}");
+    assert!(
+        c.mesh.positions.len() < 40_000,
+        "{}",
+        c.mesh.positions.len()
+    );
+}
+
 /// Past `max_resolution` 1024: a 0.5-wide hole in the same block (0.09 % of the diagonal)
 /// needs cells of under 0.23, an effective resolution of about 1800; with `max_resolution`
 /// 2048 the refinement gets there.
