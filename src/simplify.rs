@@ -115,9 +115,10 @@ const REACH_GROWTH: f64 = 1.02;
 const DESCENT_ROUNDS: usize = 6;
 
 /// A round of joint descent that lowers the volume by less than this fraction ends the descent.
-/// At 1000 vertices the last rounds gain 0.3 to 1e-4 each (the Kitten: 0.0007 of volume ratio
-/// over five rounds), at about 0.45 s a round; at 250 the rounds before the last gain more.
-/// 5e-4 stopped the Kitten at 250 early, looser than Nested Cages.
+/// At 1000 vertices the rounds after the first gain 1e-4 to 9e-4 of the volume each (the
+/// Kitten's last five: 0.0007 of volume ratio together), at about 0.45 s a round; at 250 the
+/// rounds gain more and all six run. 5e-4 stopped the Kitten at 250 early, looser than Nested
+/// Cages (BENCHMARKS.md, session 14).
 const DESCENT_GAIN: f64 = 2e-4;
 
 /// Steps of a round of joint descent.
