@@ -321,6 +321,31 @@ fn a_turned_block_opens_its_hole_by_local_refinement() {
     );
 }
 
+/// Far from the origin: the 4-wide-hole block moved by 1e12 opens its hole by refinement as at
+/// the origin (its finest cells' margin, about 0.07, is above the 0.01 its coordinates resolve,
+/// 1e-14 of them); moved by 1e14 even the first grid's margin (0.92) is below what they resolve
+/// (1.0), and the run is refused with `TooSmallForPosition`, not a cage that cannot be checked.
+/// (Between the two, at 2e13, the refinement's finest cells are the ones below it, and the run
+/// is refused the same way rather than keeping the uniform cage without the hole.)
+#[test]
+fn a_refined_grid_far_from_the_origin_keeps_a_margin_it_can_resolve_or_says_why() {
+    let moved = |d: f64| {
+        common::mapped(&common::holed_block(400.0, 4.0, 100.0), |[x, y, z]| {
+            [x + d, y, z]
+        })
+    };
+    let near = moved(1e12);
+    let c = cage(&near, &CageOptions::default()).unwrap();
+    assert_eq!(valid_genus(&near, &c), 1, "{:?}", c.report.tunnels);
+    assert!(c.report.local_refinement.is_some(), "{:?}", c.report);
+    match cage(&moved(1e14), &CageOptions::default()) {
+        Err(cagegen::Error::TooSmallForPosition { margin, magnitude }) => {
+            assert!(margin < 1e-14 * magnitude, "{margin} {magnitude}")
+        }
+        other => panic!("{:?}", other.map(|c| c.report)),
+    }
+}
+
 /// Past `max_resolution` 1024: a 0.5-wide hole in the same block (0.09 % of the diagonal)
 /// needs cells of under 0.23, an effective resolution of about 1800; with `max_resolution`
 /// 2048 the refinement gets there.
