@@ -325,8 +325,9 @@ fn a_turned_block_opens_its_hole_by_local_refinement() {
 /// the origin (its finest cells' margin, about 0.07, is above the 0.01 its coordinates resolve,
 /// 1e-14 of them); moved by 1e14 even the first grid's margin (0.92) is below what they resolve
 /// (1.0), and the run is refused with `TooSmallForPosition`, not a cage that cannot be checked.
-/// (Between the two, at 2e13, the refinement's finest cells are the ones below it, and the run
-/// is refused the same way rather than keeping the uniform cage without the hole.)
+/// (Between the two, at 2e13, the run is refused too, though `--max-resolution 100` gives a
+/// valid cage at 16 with the hole closed and reported: the search does not stop at the grids
+/// its coordinates can resolve.)
 #[test]
 fn a_refined_grid_far_from_the_origin_keeps_a_margin_it_can_resolve_or_says_why() {
     let moved = |d: f64| {
