@@ -232,6 +232,9 @@ pub enum Limit {
     MaxResolution,
     /// A finer grid would not fit the voxel budget.
     VoxelBudget,
+    /// A finer grid's margin is below what the coordinates resolve (a mesh far from the
+    /// origin for its size).
+    Precision,
     /// Homeomorphic mode is off (the paper's plain voxel cage).
     Plain,
 }

@@ -1280,10 +1280,22 @@ impl<'a> Run<'a> {
         let mut n = range.start;
         let largest_target = largest_target(opts);
         let mut best: Option<Nearest> = None;
+        let mut last: Option<Attempt> = None;
         loop {
             self.tried.push(n);
             self.resolution = n;
-            let attempt = self.voxel_cage(n)?;
+            let attempt = match (self.voxel_cage(n), last.take()) {
+                // Far from the origin the coordinates resolve no finer grid: the search ends at
+                // the last one, as at its ceiling.
+                (Err(Error::TooSmallForPosition { .. }), Some(last))
+                    if last.positions.len() >= largest_target =>
+                {
+                    self.tried.pop();
+                    self.ceiling = (last.resolution, Limit::Precision);
+                    return self.finish_nearest(last, best).map(Some);
+                }
+                (found, _) => found?,
+            };
             let big_enough = largest_target == 0 || attempt.positions.len() >= largest_target;
             let short = Shortfall::of(&attempt.topology);
             let wrong = opts.homeomorphic && !attempt.matches;
@@ -1335,6 +1347,7 @@ impl<'a> Run<'a> {
             } else {
                 n + step
             };
+            last = Some(attempt);
         }
     }
 

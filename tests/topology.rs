@@ -323,11 +323,10 @@ fn a_turned_block_opens_its_hole_by_local_refinement() {
 
 /// Far from the origin: the 4-wide-hole block moved by 1e12 opens its hole by refinement as at
 /// the origin (its finest cells' margin, about 0.07, is above the 0.01 its coordinates resolve,
-/// 1e-14 of them); moved by 1e14 even the first grid's margin (0.92) is below what they resolve
-/// (1.0), and the run is refused with `TooSmallForPosition`, not a cage that cannot be checked.
-/// (Between the two, at 2e13, the run is refused too, though `--max-resolution 100` gives a
-/// valid cage at 16 with the hole closed and reported: the search does not stop at the grids
-/// its coordinates can resolve.)
+/// 1e-14 of them). Moved by 2e13, grids up to 88 resolve and finer ones do not: the search ends
+/// there, as at a ceiling, with the hole left closed and the precision named as the limit
+/// (before, the whole run was refused). Moved by 1e15 not even the first grid's margin resolves,
+/// and the run is refused with `TooSmallForPosition`, not a cage that cannot be checked.
 #[test]
 fn a_refined_grid_far_from_the_origin_keeps_a_margin_it_can_resolve_or_says_why() {
     let moved = |d: f64| {
@@ -339,7 +338,14 @@ fn a_refined_grid_far_from_the_origin_keeps_a_margin_it_can_resolve_or_says_why(
     let c = cage(&near, &CageOptions::default()).unwrap();
     assert_eq!(valid_genus(&near, &c), 1, "{:?}", c.report.tunnels);
     assert!(c.report.local_refinement.is_some(), "{:?}", c.report);
-    match cage(&moved(1e14), &CageOptions::default()) {
+    let between = moved(2e13);
+    let c = cage(&between, &CageOptions::default()).unwrap();
+    assert_eq!(valid_genus(&between, &c), 0);
+    let t = &c.report.tunnels;
+    assert_eq!(t.limited_by, Limit::Precision, "{t:?}");
+    assert!(t.ceiling > 16 && t.ceiling < 1024, "{t:?}");
+    assert_eq!(t.closed.iter().map(|k| k.count).sum::<i64>(), 1, "{t:?}");
+    match cage(&moved(1e15), &CageOptions::default()) {
         Err(cagegen::Error::TooSmallForPosition { margin, magnitude }) => {
             assert!(margin < 1e-14 * magnitude, "{margin} {magnitude}")
         }

@@ -513,6 +513,9 @@ fn topology_note(r: &cagegen::CageReport) -> String {
             cagegen::Limit::MinTunnel => "narrower than --min-tunnel asks for",
             cagegen::Limit::MaxResolution => "--max-resolution stopped the search",
             cagegen::Limit::VoxelBudget => "a finer grid exceeds the voxel budget",
+            cagegen::Limit::Precision => {
+                "a finer grid's gap is below what the coordinates resolve (far from the origin)"
+            }
             _ => "the plain voxel cage (--plain)",
         };
         let mut s = format!(
