@@ -1280,18 +1280,22 @@ impl<'a> Run<'a> {
         let mut n = range.start;
         let largest_target = largest_target(opts);
         let mut best: Option<Nearest> = None;
-        let mut last: Option<Attempt> = None;
+        // The last resolution whose cage was big enough for the targets.
+        let mut last: Option<usize> = None;
         loop {
             self.tried.push(n);
             self.resolution = n;
-            let attempt = match (self.voxel_cage(n), last.take()) {
+            let attempt = match (self.voxel_cage(n), last) {
                 // Far from the origin the coordinates resolve no finer grid: the search ends at
-                // the last one, as at its ceiling.
-                (Err(Error::TooSmallForPosition { .. }), Some(last))
-                    if last.positions.len() >= largest_target =>
-                {
+                // the last one, as at its ceiling, with the coarsest cage as near as any (made
+                // again rather than kept, which would hold two cages in memory at every step).
+                (Err(Error::TooSmallForPosition { .. }), Some(m)) => {
                     self.tried.pop();
-                    self.ceiling = (last.resolution, Limit::Precision);
+                    self.ceiling = (m, Limit::Precision);
+                    let keep = best.as_ref().map_or(m, |b| b.resolution);
+                    self.tried.push(keep);
+                    self.resolution = keep;
+                    let last = self.voxel_cage(keep)?;
                     return self.finish_nearest(last, best).map(Some);
                 }
                 (found, _) => found?,
@@ -1341,13 +1345,15 @@ impl<'a> Run<'a> {
             // The paper raises the resolution step by step; a fifth more each time keeps the
             // number of tries logarithmic in the resolution reached. The homeomorphic search
             // stops at its ceiling; a target that needs more vertices may go past it.
+            if big_enough {
+                last = Some(n);
+            }
             let step = (n / 5).max(1);
             n = if big_enough {
                 (n + step).min(range.ceiling)
             } else {
                 n + step
             };
-            last = Some(attempt);
         }
     }
 
