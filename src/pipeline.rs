@@ -1103,11 +1103,10 @@ impl<'a> Run<'a> {
         }
         let b = &self.index.bounds;
         let wanted = opts.min_tunnel * (b.max - b.min).length();
-        // Grid::new sizes a cell as lmax / (n - 2 d - 0.01) with the dilation d in cells; the
-        // opening width is 2 + 2 d cells.
+        // The opening width is 2 + 2 d cells, with the dilation d in cells.
         let d = 2.0 * opts.voxel_margin();
         let lmax = self.frame.extent().max_element();
-        let needed = (2.0 + 2.0 * d) * lmax / wanted + 2.0 * d + 0.01;
+        let needed = Grid::resolution_spanning((2.0 + 2.0 * d) * lmax / wanted, d);
         if needed.is_finite() && needed < opts.max_resolution as f64 {
             (needed.ceil().max(1.0) as usize, Limit::MinTunnel)
         } else {
@@ -1295,8 +1294,8 @@ impl<'a> Run<'a> {
                     let keep = best.as_ref().map_or(m, |b| b.resolution);
                     self.tried.push(keep);
                     self.resolution = keep;
-                    let last = self.voxel_cage(keep)?;
-                    return self.finish_nearest(last, best).map(Some);
+                    let nearest = self.voxel_cage(keep)?;
+                    return self.finish_nearest(nearest, best).map(Some);
                 }
                 (found, _) => found?,
             };
@@ -1342,12 +1341,12 @@ impl<'a> Run<'a> {
                     ),
                 ));
             }
-            // The paper raises the resolution step by step; a fifth more each time keeps the
-            // number of tries logarithmic in the resolution reached. The homeomorphic search
-            // stops at its ceiling; a target that needs more vertices may go past it.
             if big_enough {
                 last = Some(n);
             }
+            // The paper raises the resolution step by step; a fifth more each time keeps the
+            // number of tries logarithmic in the resolution reached. The homeomorphic search
+            // stops at its ceiling; a target that needs more vertices may go past it.
             let step = (n / 5).max(1);
             n = if big_enough {
                 (n + step).min(range.ceiling)
@@ -1530,11 +1529,12 @@ impl<'a> Run<'a> {
         let cells = |k: usize| ((ext[k] / grid.voxel).ceil() + 2.0).max(1.0);
         LocalRefinement {
             finest_voxel: grid.voxel,
-            // The resolution of the uniform grid of that edge (Grid::new's sizing).
-            effective_resolution: (ext.max_element() / grid.voxel
-                + 2.0 * grid.dilation / grid.voxel
-                + 0.01)
-                .round() as usize,
+            // The resolution of the uniform grid of that edge.
+            effective_resolution: Grid::resolution_spanning(
+                ext.max_element() / grid.voxel,
+                grid.dilation / grid.voxel,
+            )
+            .round() as usize,
             voxels: grid.len(),
             uniform_voxels: cells(0) * cells(1) * cells(2),
             rounds,

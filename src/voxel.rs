@@ -96,7 +96,7 @@ impl Grid {
         let lmax = ext.max_element();
         // Size w so that n voxels span the extent plus the dilation on both sides, with a
         // little room, so the padding layer never meets the mesh.
-        let w = lmax / (n - 2.0 * dilation_frac - 0.01).max(0.5);
+        let w = lmax / (n - 2.0 * dilation_frac - SIZING_ROOM).max(0.5);
         let w = if w > 0.0 { w } else { 1.0 };
         let dil = dilation_frac * w;
         let core = [0, 1, 2].map(|k| (((ext[k] + 2.0 * dil) / w) * (1.0 + 1e-12)).ceil().max(1.0));
@@ -111,6 +111,13 @@ impl Grid {
             dilation: dil,
             planes: None,
         }
+    }
+
+    /// The resolution, before rounding, at which [`Grid::new`] makes `cells` voxels span the
+    /// frame's longest extent with a dilation of `dilation_frac` voxels: the inverse of its
+    /// sizing, for the searches that ask which resolution gives an edge.
+    pub(crate) fn resolution_spanning(cells: f64, dilation_frac: f64) -> f64 {
+        cells + 2.0 * dilation_frac + SIZING_ROOM
     }
 
     /// This grid with the cells of `slabs` split, never into parts shorter than `finest`, its
@@ -273,6 +280,10 @@ impl Grid {
         [0, 1, 2].map(|k| self.cell_at(k, r[k]))
     }
 }
+
+/// The room, in voxels, [`Grid::new`] leaves beyond the extent and the dilations, so that the
+/// padding layer never meets the mesh.
+const SIZING_ROOM: f64 = 0.01;
 
 /// Every cell edge of a refined grid's `planes`, along all three axes.
 fn edges(planes: &[Vec<f64>; 3]) -> impl Iterator<Item = f64> + '_ {
@@ -449,6 +460,23 @@ pub fn resolution_from_sparse_factor(vertices: usize, sparse_factor: f64) -> usi
 mod tests {
     use super::*;
     use crate::frame::{frame, FrameKind};
+
+    #[test]
+    fn resolution_spanning_inverts_the_grid_sizing() {
+        let m = TriMesh::new(
+            vec![[0.0, 0.0, 0.0], [3.0, 0.2, 0.1], [0.3, 1.0, 0.7]],
+            vec![[0, 1, 2]],
+        );
+        let f = frame(&m, FrameKind::Axis).unwrap();
+        let lmax = f.extent().max_element();
+        for n in [2, 7, 16, 74, 295, 1024, 4096] {
+            for d in [0.0, 0.1, 0.25] {
+                let g = Grid::new(&f, n, d);
+                let back = Grid::resolution_spanning(lmax / g.voxel, g.dilation / g.voxel);
+                assert!((back - n as f64).abs() < 1e-9, "{n} {d}: {back}");
+            }
+        }
+    }
 
     #[test]
     fn a_refined_grid_splits_only_its_slabs_and_marks_what_its_boxes_meet() {
