@@ -261,10 +261,10 @@ pub struct ClosedTunnels {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[non_exhaustive]
 pub struct TunnelReport {
-    /// The mesh's bounding-box diagonal, the unit of `min_tunnel`.
+    /// The diagonal of the mesh's box in its frame (principal axes), the unit of `min_tunnel`.
     pub diagonal: f64,
-    /// Tunnels narrower than this (an absolute length: `min_tunnel` times the bounding-box
-    /// diagonal) are not required.
+    /// Tunnels narrower than this (an absolute length: `min_tunnel` times `diagonal`) are not
+    /// required.
     pub required_width: f64,
     /// At the resolution used, every tunnel at least this wide is open: two voxel edges plus
     /// the dilation on both walls.

@@ -196,8 +196,9 @@ pub struct CageOptions {
     /// resolution; see [`GenusSource`](crate::GenusSource)). `false` gives the paper's plain voxel cage at the
     /// resolution asked for. Default value: true.
     pub homeomorphic: bool,
-    /// The narrowest tunnel the homeomorphic search must open, as a fraction of the mesh's
-    /// bounding-box diagonal, in [0, 1]: the search goes no finer than the resolution whose
+    /// The narrowest tunnel the homeomorphic search must open, as a fraction of the diagonal of
+    /// the mesh's box in its frame (principal axes, so that turning the mesh changes nothing),
+    /// in [0, 1]: the search goes no finer than the resolution whose
     /// cells open every tunnel this wide, and reports the narrower tunnels it leaves closed
     /// ([`TunnelReport`]). 0 asks for every tunnel up to `max_resolution`. Default value:
     /// 0.005 (half a percent).
@@ -356,8 +357,8 @@ impl CageOptions {
         self.max_resolution = n;
         self
     }
-    /// With the narrowest tunnel the homeomorphic search must open (a fraction of the
-    /// bounding-box diagonal).
+    /// With the narrowest tunnel the homeomorphic search must open (a fraction of the diagonal
+    /// of the mesh's box in its frame).
     pub fn with_min_tunnel(mut self, fraction: f64) -> Self {
         self.min_tunnel = fraction;
         self
@@ -396,7 +397,7 @@ impl CageOptions {
             return Err(Error::option(
                 "min_tunnel",
                 format!(
-                    "{} must be in [0, 1] (a fraction of the bounding-box diagonal)",
+                    "{} must be in [0, 1] (a fraction of the mesh box's diagonal)",
                     self.min_tunnel
                 ),
             ));
@@ -1094,6 +1095,15 @@ impl<'a> Run<'a> {
         (n.max(self.first_resolution()), limit)
     }
 
+    /// The unit of [`CageOptions::min_tunnel`]: the diagonal of the mesh's box in its frame
+    /// (principal axes), so that turning a mesh does not change which tunnels are required.
+    /// The world box's diagonal did: the 4-wide-hole block turned 30 degrees about z and 20
+    /// about x has a world diagonal of 823 against 574, and half a percent of it, 4.1, left
+    /// its hole out where the same block unturned required it (2.9).
+    fn tunnel_unit(&self) -> f64 {
+        self.frame.extent().length()
+    }
+
     /// The resolution whose cells open every tunnel [`CageOptions::min_tunnel`] wide, unless
     /// `max_resolution` comes first (the plain cage's own resolution when not homeomorphic).
     fn min_tunnel_resolution(&self) -> (usize, Limit) {
@@ -1101,8 +1111,7 @@ impl<'a> Run<'a> {
         if !opts.homeomorphic {
             return (self.first_resolution(), Limit::Plain);
         }
-        let b = &self.index.bounds;
-        let wanted = opts.min_tunnel * (b.max - b.min).length();
+        let wanted = opts.min_tunnel * self.tunnel_unit();
         // The opening width is 2 + 2 d cells, with the dilation d in cells.
         let d = 2.0 * opts.voxel_margin();
         let lmax = self.frame.extent().max_element();
@@ -1687,8 +1696,7 @@ impl<'a> Run<'a> {
     ) -> TunnelReport {
         let mut closed = closed_tunnels(cage, topology);
         self.count_crossings(&mut closed);
-        let b = &self.index.bounds;
-        let diagonal = (b.max - b.min).length();
+        let diagonal = self.tunnel_unit();
         // A refined grid reached past the uniform search's voxel budget.
         let (ceiling, limited_by) = if at.grid.is_refined() || self.local_exhausted {
             self.local_ceiling

@@ -298,7 +298,9 @@ fn a_cage_from_a_refined_grid_simplifies_without_a_storm_of_refusals() {
 /// gives two equal principal moments, so the frame's axes in that plane were left to rounding
 /// and the grid met the hole's walls on the slant: the refinement's slabs never opened it (a
 /// cage of genus 0 at resolution 16). The frame now takes the block's own sides, and the hole
-/// opens as in the block that is not turned.
+/// opens as in the block that is not turned. `min_tunnel` is a fraction of the diagonal of the
+/// frame's box, the block's own (574): the world box's (823) made the default's half percent 4.1
+/// and left the 4-wide hole out.
 #[test]
 fn a_turned_block_opens_its_hole_by_local_refinement() {
     let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
@@ -308,9 +310,12 @@ fn a_turned_block_opens_its_hole_by_local_refinement() {
         [x, c2 * y - s2 * z, s2 * y + c2 * z]
     });
     assert_eq!(facts(&block).genus, Some(1));
-    let opts = CageOptions::default().with_min_tunnel(0.004);
-    let c = cage(&block, &opts).unwrap();
+    let c = cage(&block, &CageOptions::default()).unwrap();
     assert_eq!(valid_genus(&block, &c), 1, "{:?}", c.report.tunnels);
+    let sides = (400f64 * 400.0 * 2.0 + 100.0 * 100.0).sqrt();
+    let t = &c.report.tunnels;
+    assert!((t.diagonal - sides).abs() < 1e-9 * sides, "{t:?}");
+    assert!(t.required_width < 4.0, "{t:?}");
     assert!(c.report.topology_matches);
     let l = c.report.local_refinement.as_ref().expect("refined locally");
     assert!(c.report.resolution < 100 && l.tunnels == 1, "{l:?}");

@@ -174,8 +174,8 @@ struct CageArgs {
     /// join its parts).
     #[arg(long)]
     plain: bool,
-    /// Narrowest tunnel the genus search must open, as a fraction of the bounding-box diagonal
-    /// (0 asks for every tunnel up to --max-resolution).
+    /// Narrowest tunnel the genus search must open, as a fraction of the diagonal of the mesh's
+    /// box along its principal axes (0 asks for every tunnel up to --max-resolution).
     #[arg(long, default_value_t = cagegen::DEFAULT_MIN_TUNNEL)]
     min_tunnel: f64,
     /// Highest resolution the genus search may reach (voxels across the longest extent; a

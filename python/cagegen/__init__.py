@@ -237,8 +237,8 @@ def cage(
         smooth_iterations: constrained curvature-flow iterations (0: the voxel surface).
         frame: ``"pca"`` (principal axes) or ``"axis"`` (world axes).
         max_resolution: where the homeomorphic search stops; None takes the library's default.
-        min_tunnel: the narrowest tunnel the search must open, as a fraction of the bounding
-            box diagonal (None: the library's 0.005). Narrower ones it leaves closed are listed
+        min_tunnel: the narrowest tunnel the search must open, as a fraction of the diagonal
+            of the mesh's box in its frame (None: the library's 0.005). Narrower ones it leaves closed are listed
             in ``report["tunnels"]["closed"]``.
         quads: also return the voxel quads (``Cage.quads``).
         progress: called as ``progress(stage, fraction)`` when each stage starts (``stage`` a
