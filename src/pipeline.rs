@@ -1296,15 +1296,12 @@ impl<'a> Run<'a> {
             let attempt = match (self.voxel_cage(n), last) {
                 // Far from the origin the coordinates resolve no finer grid: the search ends at
                 // the last one, as at its ceiling, with the coarsest cage as near as any (made
-                // again rather than kept, which would hold two cages in memory at every step).
+                // again rather than kept, which would hold two cages in memory at every step;
+                // a cage was kept for `m`, so `best` names one).
                 (Err(Error::TooSmallForPosition { .. }), Some(m)) => {
                     self.tried.pop();
                     self.ceiling = (m, Limit::Precision);
-                    let keep = best.as_ref().map_or(m, |b| b.resolution);
-                    self.tried.push(keep);
-                    self.resolution = keep;
-                    let nearest = self.voxel_cage(keep)?;
-                    return self.finish_nearest(nearest, best).map(Some);
+                    return self.finish_nearest(None, best).map(Some);
                 }
                 (found, _) => found?,
             };
@@ -1339,7 +1336,7 @@ impl<'a> Run<'a> {
             // Every tunnel still closed was found and refined across down to the finest cells
             // allowed: a uniform grid, no finer than those, opens no more.
             if big_enough && (n >= range.ceiling || self.local_exhausted) {
-                return self.finish_nearest(attempt, best).map(Some);
+                return self.finish_nearest(Some(attempt), best).map(Some);
             }
             if !big_enough && n >= 1024 {
                 return Err(Error::option(
@@ -1366,8 +1363,14 @@ impl<'a> Run<'a> {
     }
 
     /// Finishes the coarsest cage tried whose genus is as near the required one as any
-    /// (`best`: its distance and resolution), remaking it unless it is `last`.
-    fn finish_nearest(&mut self, last: Attempt, best: Option<Nearest>) -> Result<Vec<Cage>, Error> {
+    /// (`best`: its distance and resolution), remaking it unless it is `last`, or the local
+    /// refinement's cage when that is as near and smaller. `last` is `None` when the search
+    /// kept no cage at its end (the precision stop): then only the cage finished is made.
+    fn finish_nearest(
+        &mut self,
+        last: Option<Attempt>,
+        best: Option<Nearest>,
+    ) -> Result<Vec<Cage>, Error> {
         if let Some(local) = self.local_best.take() {
             let (total, size) = (
                 Shortfall::of(&local.topology).total(),
@@ -1378,14 +1381,19 @@ impl<'a> Run<'a> {
                 return self.finish(local);
             }
         }
-        match best {
-            Some(Nearest { resolution: n, .. }) if n != last.resolution => {
-                self.tried.push(n);
-                self.resolution = n;
-                let attempt = self.voxel_cage(n)?;
-                self.finish(attempt)
-            }
-            _ => self.finish(last),
+        let other = best.filter(|b| last.as_ref().is_none_or(|l| l.resolution != b.resolution));
+        if let Some(Nearest { resolution: n, .. }) = other {
+            self.tried.push(n);
+            self.resolution = n;
+            let attempt = self.voxel_cage(n)?;
+            return self.finish(attempt);
+        }
+        match last {
+            Some(last) => self.finish(last),
+            // The search keeps a `best` whenever it ends without a cage in hand.
+            None => Err(Error::Bug {
+                message: "the genus search ended with no cage".into(),
+            }),
         }
     }
 
