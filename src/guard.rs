@@ -526,6 +526,12 @@ impl<'a> GuardedCage<'a> {
         Ok((news, bounds))
     }
 
+    /// Whether collapse `c` to `p` would keep the cage valid, without doing it.
+    #[cfg(test)]
+    pub(crate) fn judge_collapse_only(&self, c: &Collapse, p: DVec3) -> Result<(), Refusal> {
+        self.judge_collapse(c, p).map(|_| ())
+    }
+
     /// Collapses `c` to `p` when the cage stays valid.
     pub(crate) fn try_collapse(&mut self, c: &Collapse, p: DVec3) -> Result<(), Refusal> {
         let (news, bounds) = self.judge_collapse(c, p)?;

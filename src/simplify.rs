@@ -40,7 +40,7 @@
 
 use crate::geom::bvh::Aabb;
 use crate::geom::predicates::{closest_point_triangle, smallest_angle, tri_aabb, Tri};
-use crate::guard::{Collapse, Flip, GuardedCage, Tolerances};
+use crate::guard::{Collapse, Flip, GuardedCage, Refusal, Tolerances};
 use crate::mesh::MeshIndex;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -170,6 +170,25 @@ const SHAPE_FLAT: f64 = 30.0;
 /// ... that raise the pair's smallest angle by at least this many degrees.
 const SHAPE_GAIN: f64 = 1.0;
 
+/// A refused collapse, and what could make it pass.
+struct Refused {
+    /// The versions of the edge's ends when it was refused: the refusal is not trusted once
+    /// either changes, unless [`Refused::deciders`] vouch for it.
+    versions: (u32, u32),
+    /// The reach below which it cannot pass while those versions hold: infinite when the
+    /// validity tests alone refused it, else the least distance to the mesh of a point that
+    /// was out of reach. The reach grows slowly; this spares about a tenth of the tries.
+    reach: f64,
+    /// The corners, sorted, of every face whose geometry decided a candidate's refusal (the
+    /// face refused, the face it met, the face with the point out of reach): while none of
+    /// them moves, every candidate is refused again, if not always for the same reason. A point
+    /// found out of reach stays out of it, so `reach` stays a bound on the reach a candidate
+    /// needs even where another face, changed, would now be found out of reach first.
+    /// `None` when a reason depends on more (the outward candidates, which follow every face
+    /// around the edge).
+    deciders: Option<Vec<u32>>,
+}
+
 /// A symmetric 4x4 quadric `[A b; b^T c]` for the squared distance to a set of planes.
 #[derive(Clone, Copy, Debug, Default)]
 struct Quadric {
@@ -224,11 +243,8 @@ struct State<'a> {
     reach: f64,
     /// The diagonal of the mesh's box: a reach beyond it bounds nothing.
     diagonal: f64,
-    /// Refused edges, with the versions of their ends then and the reach below which they
-    /// cannot collapse while those versions hold: infinite when the validity tests alone
-    /// refused them, else the least distance to the mesh of a point that was out of reach.
-    /// The reach grows slowly; this spares about a tenth of the tries.
-    refused: std::collections::HashMap<(u32, u32), (u32, u32, f64)>,
+    /// Refused edges ([`Refused`]), by their ends, smaller first.
+    refused: std::collections::HashMap<(u32, u32), Refused>,
     /// Each face's term of [`State::distance_cost`] at its present corners, NaN until asked
     /// for and again whenever the face changes: most faces around a popped edge were around
     /// an edge popped before.
@@ -378,7 +394,7 @@ impl<'a> Collapses<'a> {
                     if self.stats.collapses.is_multiple_of(64) && !keep_going(self.st.alive()) {
                         return Err(SimplifyError::Cancelled);
                     }
-                    self.requeue_around(keep);
+                    self.requeue_around(keep, if keep == u { v } else { u });
                 }
                 None => self.stats.refused += 1,
             }
@@ -428,19 +444,32 @@ impl<'a> Collapses<'a> {
         Ok(())
     }
 
-    /// Queues again the edges whose cost or refusal a collapse onto `keep` may have changed.
-    fn requeue_around(&mut self, keep: usize) {
-        // Costs changed on the edges of the merged vertex, and the refusals of the
-        // edges one ring out may no longer hold.
+    /// Queues again the edges whose cost or refusal the collapse of `merged` into `keep` may
+    /// have changed.
+    fn requeue_around(&mut self, keep: usize, merged: usize) {
+        // Costs changed on the edges of the merged vertex, and the refusals of the edges one
+        // ring out may no longer hold: those whose deciding faces did not change still do,
+        // and are not tried again (at 250 vertices most tries were such edges refused again).
         let st = &mut self.st;
         let ring = st.cage.neighbours(keep);
         for &w in &ring {
             st.push_edge(&mut self.heap, keep as u32, w);
         }
         for &w in &ring {
+            let around = st.cage.neighbours(w as usize);
+            let held: Vec<bool> = around
+                .iter()
+                .map(|&x| x as usize != keep && st.refusal_holds(w, x, keep, merged))
+                .collect();
             st.version[w as usize] += 1;
-            for x in st.cage.neighbours(w as usize) {
-                st.push_edge(&mut self.heap, w, x);
+            for (&x, held) in around.iter().zip(held) {
+                if held {
+                    #[cfg(test)]
+                    st.audit_held(w, x, &self.heap);
+                    st.renew_refusal(w, x);
+                } else {
+                    st.push_edge(&mut self.heap, w, x);
+                }
             }
         }
     }
@@ -608,9 +637,9 @@ impl<'a> State<'a> {
             if self.cage.face_alive(f) {
                 for k in 0..3 {
                     let (a, b) = (t[k], t[(k + 1) % 3]);
-                    let blocked = self.refused.get(&(a, b)).is_some_and(|&(va, vb, r)| {
-                        (va, vb) == (self.version[a as usize], self.version[b as usize])
-                            && self.reach < r
+                    let blocked = self.refused.get(&(a, b)).is_some_and(|r| {
+                        r.versions == (self.version[a as usize], self.version[b as usize])
+                            && self.reach < r.reach
                     });
                     if a < b && !blocked {
                         self.push_edge(heap, a, b);
@@ -622,12 +651,13 @@ impl<'a> State<'a> {
 
     /// Whether every changed face stays within the reach of the mesh after collapse `col` to
     /// `p`, measured at the new vertex, the faces' centroids and the midpoints of their new
-    /// edges: `None` when it does, else the first of those points out of reach.
-    fn out_of_reach(&self, col: &Collapse, p: DVec3) -> Option<DVec3> {
+    /// edges: `None` when it does, else the first of those points out of reach and the face
+    /// of `col.changed` it is on (`None` for the new vertex).
+    fn out_of_reach(&self, col: &Collapse, p: DVec3) -> Option<(DVec3, Option<u32>)> {
         let mut hint = None;
         let mut near = |x: DVec3| self.index.within(x, self.reach, &mut hint);
         if !near(p) {
-            return Some(p);
+            return Some((p, None));
         }
         for &f in &col.changed {
             if col.on_edge.contains(&f) {
@@ -638,7 +668,7 @@ impl<'a> State<'a> {
             let (a, b) = (c[(k + 1) % 3], c[(k + 2) % 3]);
             for x in [(p + a + b) / 3.0, (p + a) * 0.5, (p + b) * 0.5] {
                 if !near(x) {
-                    return Some(x);
+                    return Some((x, Some(f)));
                 }
             }
         }
@@ -741,13 +771,28 @@ impl<'a> State<'a> {
     fn try_collapse(&mut self, u: usize, v: usize) -> Option<usize> {
         let col = self.cage.collapse(u, v).ok()?;
         let mut far = Vec::new();
+        // The faces that decided each refusal; the outward candidates follow every face.
+        let mut deciders = (!self.allow_outward).then(Vec::new);
         for p in self.candidates(u, v) {
-            if let Some(x) = self.out_of_reach(&col, p) {
+            if let Some((x, face)) = self.out_of_reach(&col, p) {
                 far.push(x);
+                if let Some(d) = deciders.as_mut() {
+                    d.extend(face);
+                }
                 continue;
             }
-            if self.collapse_at(&col, p) {
-                return Some(u);
+            match self.collapse_at(&col, p) {
+                Ok(()) => return Some(u),
+                Err(r) => match (deciders.as_mut(), r) {
+                    (
+                        Some(d),
+                        Refusal::Sliver { face }
+                        | Refusal::Sweeps { face }
+                        | Refusal::Margin { face },
+                    ) => d.push(face),
+                    (Some(d), Refusal::Meets { face, other }) => d.extend([face, other]),
+                    _ => deciders = None,
+                },
             }
         }
         // Refused by the tests alone, a wider reach changes nothing until the neighbourhood
@@ -757,19 +802,81 @@ impl<'a> State<'a> {
             .iter()
             .map(|&x| self.index.distance_with_hint(x, &mut hint) * (1.0 - 1e-12))
             .fold(f64::INFINITY, f64::min);
+        let deciders = deciders.map(|faces| {
+            let mut corners: Vec<u32> = faces
+                .iter()
+                .flat_map(|&f| self.cage.triangles()[f as usize])
+                .collect();
+            corners.sort_unstable();
+            corners.dedup();
+            corners
+        });
         self.refused.insert(
             (u as u32, v as u32),
-            (self.version[u], self.version[v], needed),
+            Refused {
+                versions: (self.version[u], self.version[v]),
+                reach: needed,
+                deciders,
+            },
         );
         None
     }
 
+    /// Whether the refusal of edge (`a`, `b`) holds after the collapse that merged `merged`
+    /// into `keep`: it was trusted until then, and none of the faces that decided it had
+    /// `keep` or `merged` for a corner (no other face changed), and the reach has not grown to
+    /// take in a point that was out of it.
+    fn refusal_holds(&self, a: u32, b: u32, keep: usize, merged: usize) -> bool {
+        let (a, b) = (a.min(b), a.max(b));
+        self.refused.get(&(a, b)).is_some_and(|r| {
+            r.versions == (self.version[a as usize], self.version[b as usize])
+                && self.reach < r.reach
+                && r.deciders.as_ref().is_some_and(|d| {
+                    d.binary_search(&(keep as u32)).is_err()
+                        && d.binary_search(&(merged as u32)).is_err()
+                })
+        })
+    }
+
+    /// In the unit tests: counts a refusal held without a try, and fails when the collapse
+    /// of edge (`a`, `b`) would pass at any candidate, or when the queue still holds a try
+    /// of it (which the version bump would drop).
+    #[cfg(test)]
+    fn audit_held(&self, a: u32, b: u32, heap: &EdgeHeap) {
+        let (u, v) = (a.min(b) as usize, a.max(b) as usize);
+        tests::HELD.with(|h| h.set(h.get() + 1));
+        let now = (self.version[u], self.version[v]);
+        assert!(
+            !heap
+                .iter()
+                .any(|Reverse(e)| (e.1 as usize, e.2 as usize) == (u, v) && (e.3, e.4) == now),
+            "the refusal of ({u}, {v}) was held while a try of it was queued"
+        );
+        let Ok(col) = self.cage.collapse(u, v) else {
+            return;
+        };
+        for p in self.candidates(u, v) {
+            assert!(
+                self.out_of_reach(&col, p).is_some()
+                    || self.cage.judge_collapse_only(&col, p).is_err(),
+                "the refusal of ({u}, {v}) was held, but it collapses to {p}"
+            );
+        }
+    }
+
+    /// Trusts the refusal of edge (`a`, `b`) at its ends' present versions.
+    fn renew_refusal(&mut self, a: u32, b: u32) {
+        let (a, b) = (a.min(b), a.max(b));
+        let versions = (self.version[a as usize], self.version[b as usize]);
+        if let Some(r) = self.refused.get_mut(&(a, b)) {
+            r.versions = versions;
+        }
+    }
+
     /// Collapses `col` to `p` when the guarded cage accepts it, and brings the policy's state
     /// along: the merged quadric, the ends' versions, the changed faces' caches.
-    fn collapse_at(&mut self, col: &Collapse, p: DVec3) -> bool {
-        if self.cage.try_collapse(col, p).is_err() {
-            return false;
-        }
+    fn collapse_at(&mut self, col: &Collapse, p: DVec3) -> Result<(), Refusal> {
+        self.cage.try_collapse(col, p)?;
         let (u, v) = (col.u, col.v);
         self.quadric[u] = self.quadric[u].add(&self.quadric[v]);
         self.version[u] += 1;
@@ -777,7 +884,7 @@ impl<'a> State<'a> {
         for &f in &col.changed {
             self.forget_face(f);
         }
-        true
+        Ok(())
     }
 
     /// Moves vertex `u` to the first of `ps` the guarded cage accepts.
@@ -1300,7 +1407,7 @@ impl<'a> State<'a> {
             };
             let (pu, pv) = (self.pos(u as u32), self.pos(v as u32));
             for p in [pu, (pu + pv) * 0.5] {
-                if self.out_of_reach(&col, p).is_none() && self.collapse_at(&col, p) {
+                if self.out_of_reach(&col, p).is_none() && self.collapse_at(&col, p).is_ok() {
                     self.touch(u);
                     return true;
                 }
@@ -1493,6 +1600,45 @@ mod tests {
     fn farthest(st: &mut State) -> f64 {
         let face = st.farthest_face().map_or(0.0, |f| f.1);
         face.max(st.farthest_vertex().1)
+    }
+
+    thread_local! {
+        /// Refusals held without a try on this thread ([`State::audit_held`]).
+        pub(super) static HELD: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    }
+
+    /// A refusal held without a try (its deciding faces did not change) would be refused
+    /// again: `audit_held` tries each one anyway and fails the test if the collapse passes.
+    /// On a built torus from a voxel cage, and on the shared torus from its offset at 250
+    /// vertices, where the reach grows past refusals held (a hold that forgot the reach let
+    /// collapses through there, and this test failed on it).
+    #[test]
+    fn refusals_held_without_a_try_would_be_refused_again() {
+        let mesh = torus(64, 24);
+        let (pos, tris, margin) = voxel_cage(&mesh);
+        let index = MeshIndex::new(&mesh);
+        let st = State::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
+        let mut run = Collapses::new(st);
+        HELD.with(|h| h.set(0));
+        run.collapse_to(60, &|_| true).unwrap();
+        let held = HELD.with(|h| h.get());
+        assert!(held > 100, "{held} held for {:?}", run.stats);
+        let (p, t) = run.st.compact();
+        assert_valid(&mesh, &p, t, margin);
+        let dir = std::env::var_os("CAGEGEN_MESHES").map_or_else(
+            || std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/meshes")),
+            std::path::PathBuf::from,
+        );
+        let path = dir.join("torus.STL");
+        let Ok(shared) = crate::io::read_mesh(&path) else {
+            println!("skipped the torus: {} not readable", path.display());
+            return;
+        };
+        HELD.with(|h| h.set(0));
+        let opts = crate::CageOptions::default().with_target_vertices(250);
+        let c = crate::cage(&shared, &opts).unwrap();
+        assert_eq!(c.mesh.positions.len(), 250);
+        assert!(HELD.with(|h| h.get()) > 100);
     }
 
     /// The refinement keeps the count exact and never ends farther from the mesh than it
