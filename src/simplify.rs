@@ -249,6 +249,9 @@ struct State<'a> {
     /// for and again whenever the face changes: most faces around a popped edge were around
     /// an edge popped before.
     face_term: Vec<f64>,
+    /// The nearest mesh face to each face's centroid when its `face_term` was measured
+    /// (`u32::MAX` before): where the next measure near it starts.
+    face_hint: Vec<u32>,
     /// Each face's farthest lattice point from the mesh and the corner starting the edge
     /// nearest it ([`State::farthest_face`]), NaN until asked for and whenever the face changes.
     face_far: Vec<(f64, usize)>,
@@ -619,6 +622,7 @@ impl<'a> State<'a> {
             diagonal: (index.bounds.max - index.bounds.min).length(),
             refused: std::collections::HashMap::new(),
             face_term: vec![f64::NAN; triangles.len()],
+            face_hint: vec![u32::MAX; triangles.len()],
             face_far: vec![(f64::NAN, 0); triangles.len()],
             keep_shape: false,
         }
@@ -737,23 +741,29 @@ impl<'a> State<'a> {
         let Ok(col) = self.cage.collapse(u, v) else {
             return f64::INFINITY;
         };
-        // The centroids are close together: each query starts from the last one's face.
-        let mut hint = None;
+        // The centroids are close together: each query starts from the last one's face, the
+        // first from the nearest mesh face of a changed face when it was last measured.
+        let mut hint = col
+            .changed
+            .iter()
+            .map(|&f| self.face_hint[f as usize])
+            .find(|&h| h != u32::MAX);
         let index = self.index;
-        let mut term = |c: &Tri| {
+        let term = |c: &Tri, hint: &mut Option<u32>| {
             let longest = (c[1] - c[0])
                 .length_squared()
                 .max((c[2] - c[1]).length_squared())
                 .max((c[0] - c[2]).length_squared());
-            let d = index.distance_with_hint((c[0] + c[1] + c[2]) / 3.0, &mut hint);
+            let d = index.distance_with_hint((c[0] + c[1] + c[2]) / 3.0, hint);
             longest * d * d
         };
         let (mut before, mut after) = (0.0, 0.0);
         for &f in &col.changed {
             let known = self.face_term[f as usize];
             before += if known.is_nan() {
-                let x = term(&self.cage.corners(f));
+                let x = term(&self.cage.corners(f), &mut hint);
                 self.face_term[f as usize] = x;
+                self.face_hint[f as usize] = hint.unwrap_or(u32::MAX);
                 x
             } else {
                 known
@@ -761,7 +771,7 @@ impl<'a> State<'a> {
             if col.on_edge.contains(&f) {
                 continue;
             }
-            after += term(&self.cage.collapsed_face(&col, f, p).1);
+            after += term(&self.cage.collapsed_face(&col, f, p).1, &mut hint);
         }
         DIST_WEIGHT * (after - before).max(0.0)
     }
@@ -1424,6 +1434,7 @@ impl<'a> State<'a> {
         let q = self.quadric[a as usize].add(&self.quadric[b as usize]);
         self.quadric.push(q);
         self.face_term.resize(self.cage.triangles().len(), f64::NAN);
+        self.face_hint.resize(self.cage.triangles().len(), u32::MAX);
         self.face_far
             .resize(self.cage.triangles().len(), (f64::NAN, 0));
         for h in self.cage.faces_at(m as usize).to_vec() {
