@@ -1543,7 +1543,7 @@ impl<'a> Run<'a> {
         grid: &Grid,
     ) -> LocalRefinement {
         let ext = self.frame.extent();
-        let cells = |k: usize| ((ext[k] / grid.voxel).ceil() + 2.0).max(1.0);
+        let uniform = Grid::dims_spanning(ext, grid.voxel, grid.dilation);
         LocalRefinement {
             finest_voxel: grid.voxel,
             // The resolution of the uniform grid of that edge.
@@ -1553,7 +1553,7 @@ impl<'a> Run<'a> {
             )
             .round() as usize,
             voxels: grid.len(),
-            uniform_voxels: cells(0) * cells(1) * cells(2),
+            uniform_voxels: uniform.iter().map(|&n| n as f64).product(),
             rounds,
             tunnels,
             from_resolution: from,

@@ -99,8 +99,7 @@ impl Grid {
         let w = lmax / (n - 2.0 * dilation_frac - SIZING_ROOM).max(0.5);
         let w = if w > 0.0 { w } else { 1.0 };
         let dil = dilation_frac * w;
-        let core = [0, 1, 2].map(|k| (((ext[k] + 2.0 * dil) / w) * (1.0 + 1e-12)).ceil().max(1.0));
-        let dims = core.map(|c| c as usize + 2);
+        let dims = Grid::dims_spanning(ext, w, dil);
         let center = (DVec3::from(frame.min) + DVec3::from(frame.max)) * 0.5;
         let half = DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64) * (0.5 * w);
         Grid {
@@ -111,6 +110,13 @@ impl Grid {
             dilation: dil,
             planes: None,
         }
+    }
+
+    /// The voxels along each axis of [`Grid::new`]'s grid of edge `w` and dilation `dil` (both
+    /// absolute) over a box of extent `ext`: the extent and the dilation on both sides, and
+    /// the padding layer.
+    pub(crate) fn dims_spanning(ext: DVec3, w: f64, dil: f64) -> [usize; 3] {
+        [0, 1, 2].map(|k| (((ext[k] + 2.0 * dil) / w) * (1.0 + 1e-12)).ceil().max(1.0) as usize + 2)
     }
 
     /// The resolution, before rounding, at which [`Grid::new`] makes `cells` voxels span the
