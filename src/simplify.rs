@@ -1282,9 +1282,9 @@ impl<'a> State<'a> {
             let r = na.dot((b.max - b.min) * 0.5);
             b.overlaps(&bx) && h - r <= 0.0 && h + r >= -band
         };
-        self.index.bvh.visit(slab, |m| {
-            // Each mesh vertex is the first corner of about two faces.
-            let p = self.index.tris[m as usize][0];
+        let corners = self.index.first_corners();
+        corners.bvh.visit(slab, |m| {
+            let p = corners.points[m as usize];
             let h = nn.dot(c[0] - p);
             if !bx.contains(p) || h <= 0.0 || h > band {
                 return true;

@@ -29,6 +29,16 @@ pub struct MeshIndex {
     pub(crate) representative_bvh: Bvh,
     /// Box of the mesh.
     pub(crate) bounds: Aabb,
+    /// The first corners of `tris`, each point once, and a hierarchy over them, made when
+    /// first asked for ([`MeshIndex::first_corners`]).
+    first_corners: std::sync::OnceLock<Points>,
+}
+
+/// Points and a hierarchy over them (items are indices into `points`).
+#[derive(Clone, Debug)]
+pub(crate) struct Points {
+    pub(crate) bvh: Bvh,
+    pub(crate) points: Vec<DVec3>,
 }
 
 impl MeshIndex {
@@ -48,6 +58,22 @@ impl MeshIndex {
             tree.with_parts(mesh, facts.components, face_component),
             facts,
         )
+    }
+
+    /// The first corner of every entry of `tris`, each point once, with a hierarchy over them:
+    /// about every mesh vertex, at half the entries of `tris` and in boxes of points, for the
+    /// searches that want the mesh's vertices near a face (the joint descent's contacts).
+    pub(crate) fn first_corners(&self) -> &Points {
+        self.first_corners.get_or_init(|| {
+            let mut points: Vec<DVec3> = self.tris.iter().map(|t| t[0]).collect();
+            points.sort_unstable_by_key(|p| p.to_array().map(f64::to_bits));
+            points.dedup();
+            let boxes: Vec<Aabb> = points.iter().map(|&p| Aabb { min: p, max: p }).collect();
+            Points {
+                bvh: Bvh::build(&boxes),
+                points,
+            }
+        })
     }
 
     /// Distance from triangle `t` to the mesh when it is below `cap`, else `cap` (zero when
@@ -334,6 +360,7 @@ impl Tree {
             representative_bvh: Bvh::build(&rboxes),
             representatives,
             bounds: self.bounds,
+            first_corners: std::sync::OnceLock::new(),
         }
     }
 }
