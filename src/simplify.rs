@@ -1308,8 +1308,9 @@ impl<'a> State<'a> {
             for j in 0..=G - i {
                 let w = [i, j, G - i - j].map(|x| x as f64 / G as f64);
                 let s = c[0] * w[0] + c[1] * w[1] + c[2] * w[2];
-                let d = self.index.distance_with_hint(s, &mut hint);
-                if let (Some(h), true) = (hint, d > 0.0 && d <= band) {
+                // Only the points within the band count: the search need not look farther.
+                let d = self.index.distance_within(s, band, &mut hint);
+                if let (Some(h), Some(d)) = (hint, d.filter(|&d| d > 0.0)) {
                     let q = closest_point_triangle(s, &self.index.tris[h as usize]);
                     keep(d, w, (s - q) / d);
                 }

@@ -301,6 +301,31 @@ impl MeshIndex {
         0.0
     }
 
+    /// Distance from `p` to the mesh when it is at most `r`, else `None`; like
+    /// [`MeshIndex::distance_with_hint`] (which it leaves `hint` as when found), but a point
+    /// farther prunes the whole hierarchy beyond `r` at once.
+    pub(crate) fn distance_within(&self, p: DVec3, r: f64, hint: &mut Option<u32>) -> Option<f64> {
+        // Slightly above, so that a face at `r` exactly, or the hinted face, still counts.
+        let widen = |d2: f64| d2 * (1.0 + 1e-9) + f64::MIN_POSITIVE;
+        let mut bound = widen(r * r);
+        if let Some(h) = *hint {
+            bound = bound.min(widen(point_triangle_distance2(p, &self.tris[h as usize])));
+        }
+        let mut cut = bound;
+        let (i, d2) = self.bvh.nearest_within(p, bound, &mut |i| {
+            let m = &self.tris[i as usize];
+            if tri_aabb(m).distance_squared(p) >= cut {
+                return f64::INFINITY;
+            }
+            let d = point_triangle_distance2(p, m);
+            cut = cut.min(d);
+            d
+        })?;
+        let d = d2.sqrt();
+        *hint = Some(i);
+        (d <= r).then_some(d)
+    }
+
     /// Smallest distance from triangle `t` to the mesh.
     pub fn triangle_distance(&self, t: &Tri) -> f64 {
         let b = tri_aabb(t);
