@@ -4,7 +4,7 @@
 //!
 //! `cargo bench --bench pipeline` runs the standard set; `-- --quick` a small one; `-- --targets`
 //! the README's 250-vertex cages and the offset start's 1000-vertex ones alone; `-- --mesh FILE --resolution N [--subdivide K] [--runs R]`
-//! or `-- --mesh FILE --target N [--runs R]` one configuration. Each configuration runs in a
+//! or `-- --mesh FILE --target N [--subdivide K] [--runs R]` one configuration. Each configuration runs in a
 //! child process so its peak memory (VmHWM) is its own. Times are medians over the runs.
 
 use cagegen::io::{read_mesh, write_mesh, Faces};
@@ -175,8 +175,11 @@ fn child(mesh_path: &Path, resolution: usize, subdivide_levels: usize, runs: usi
 
 /// A homeomorphic cage of exactly `target` vertices (the README's tightness table); prints one
 /// result line.
-fn target_child(mesh_path: &Path, target: usize, runs: usize) {
-    let mesh = read_mesh(mesh_path).expect("readable mesh");
+fn target_child(mesh_path: &Path, target: usize, subdivide_levels: usize, runs: usize) {
+    let mut mesh = read_mesh(mesh_path).expect("readable mesh");
+    for _ in 0..subdivide_levels {
+        mesh = subdivide(&mesh);
+    }
     let opts = CageOptions::default()
         .with_homeomorphic(true)
         .with_target_vertices(target);
@@ -197,7 +200,7 @@ fn target_child(mesh_path: &Path, target: usize, runs: usize) {
         None => "voxels",
     };
     println!(
-        "TARGET mesh={} triangles={} target={target} start={start} cage_vertices={} valid={} volume_ratio={:.4} hausdorff={:.4} median_seconds={:.2} median_simplify={:.2} median_cpu_seconds={:.2} peak_mb={:.0}",
+        "TARGET mesh={} subdivide={subdivide_levels} triangles={} target={target} start={start} cage_vertices={} valid={} volume_ratio={:.4} hausdorff={:.4} median_seconds={:.2} median_simplify={:.2} median_cpu_seconds={:.2} peak_mb={:.0}",
         mesh_path.file_name().unwrap().to_string_lossy(),
         mesh.triangles.len(),
         r.cage_vertices,
@@ -258,7 +261,7 @@ fn main() {
         let sub = get("--subdivide").and_then(|s| s.parse().ok()).unwrap_or(0);
         let runs = get("--runs").and_then(|s| s.parse().ok()).unwrap_or(5);
         if let Some(target) = get("--target").and_then(|s| s.parse().ok()) {
-            target_child(Path::new(mesh), target, runs);
+            target_child(Path::new(mesh), target, sub, runs);
         } else if args.iter().any(|a| a == "--check-only") {
             check_only(Path::new(mesh), res, sub, runs);
         } else {
