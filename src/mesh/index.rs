@@ -271,25 +271,9 @@ impl MeshIndex {
     /// `tris` (the nearest entry of a point close by, when known) and updating `hint` to the
     /// nearest entry of `p`. A good hint prunes most of the hierarchy from the start.
     pub(crate) fn distance_with_hint(&self, p: DVec3, hint: &mut Option<u32>) -> f64 {
-        let mut best = f64::INFINITY;
-        if let Some(h) = *hint {
-            // Slightly above, so that the hinted face itself still counts.
-            best = point_triangle_distance2(p, &self.tris[h as usize]) * (1.0 + 1e-9)
-                + f64::MIN_POSITIVE;
-        }
+        let best = hint.map_or(f64::INFINITY, |h| self.hinted_bound(p, h));
         for bound in [best, f64::INFINITY] {
-            let mut cut = bound;
-            let found = self.bvh.nearest_within(p, bound, &mut |i| {
-                let m = &self.tris[i as usize];
-                // Most faces of a leaf are farther than the best by their box alone.
-                if tri_aabb(m).distance_squared(p) >= cut {
-                    return f64::INFINITY;
-                }
-                let d = point_triangle_distance2(p, m);
-                cut = cut.min(d);
-                d
-            });
-            if let Some((i, d2)) = found {
+            if let Some((i, d2)) = self.nearest_below(p, bound) {
                 *hint = Some(i);
                 return d2.sqrt();
             }
@@ -305,25 +289,37 @@ impl MeshIndex {
     /// [`MeshIndex::distance_with_hint`] (which it leaves `hint` as when found), but a point
     /// farther prunes the whole hierarchy beyond `r` at once.
     pub(crate) fn distance_within(&self, p: DVec3, r: f64, hint: &mut Option<u32>) -> Option<f64> {
-        // Slightly above, so that a face at `r` exactly, or the hinted face, still counts.
-        let widen = |d2: f64| d2 * (1.0 + 1e-9) + f64::MIN_POSITIVE;
-        let mut bound = widen(r * r);
+        // Slightly above, so that a face at `r` exactly still counts.
+        let mut bound = widened(r * r);
         if let Some(h) = *hint {
-            bound = bound.min(widen(point_triangle_distance2(p, &self.tris[h as usize])));
+            bound = bound.min(self.hinted_bound(p, h));
         }
-        let mut cut = bound;
-        let (i, d2) = self.bvh.nearest_within(p, bound, &mut |i| {
+        let (i, d2) = self.nearest_below(p, bound)?;
+        let d = d2.sqrt();
+        *hint = Some(i);
+        (d <= r).then_some(d)
+    }
+
+    /// A bound for a search from `p` that entry `h` of `tris` passes: its squared distance,
+    /// slightly raised, so that the hinted face itself still counts.
+    fn hinted_bound(&self, p: DVec3, h: u32) -> f64 {
+        widened(point_triangle_distance2(p, &self.tris[h as usize]))
+    }
+
+    /// The entry of `tris` nearest `p` among those whose squared distance is below `bound2`,
+    /// with that squared distance.
+    fn nearest_below(&self, p: DVec3, bound2: f64) -> Option<(u32, f64)> {
+        let mut cut = bound2;
+        self.bvh.nearest_within(p, bound2, &mut |i| {
             let m = &self.tris[i as usize];
+            // Most faces of a leaf are farther than the best by their box alone.
             if tri_aabb(m).distance_squared(p) >= cut {
                 return f64::INFINITY;
             }
             let d = point_triangle_distance2(p, m);
             cut = cut.min(d);
             d
-        })?;
-        let d = d2.sqrt();
-        *hint = Some(i);
-        (d <= r).then_some(d)
+        })
     }
 
     /// Smallest distance from triangle `t` to the mesh.
@@ -388,6 +384,11 @@ impl Tree {
             first_corners: std::sync::OnceLock::new(),
         }
     }
+}
+
+/// `d2` raised by a little more than its rounding, for a strict search bound that `d2` passes.
+fn widened(d2: f64) -> f64 {
+    d2 * (1.0 + 1e-9) + f64::MIN_POSITIVE
 }
 
 /// The union of the boxes.
