@@ -141,3 +141,67 @@ fn clearance_query_agrees_with_brute_force() {
     let fandisk = cagegen::io::read_mesh(&dir.join("fandisk.obj")).unwrap();
     clearance_agrees_with_brute_force(&fandisk, 300);
 }
+
+/// The hinted distance query, the one bounded to a radius (the descent's samples) and the one
+/// within reach (the collapses' reach test) against the distance to every mesh face: the same
+/// distance, or `None` / `false` exactly when it is beyond the radius, whatever the hint left by
+/// the query before. And the mesh's first corners, each once (the descent's contacts).
+#[test]
+fn hinted_and_bounded_distances_agree_with_brute_force() {
+    let mesh = icosphere(3, 1.0, [0.0; 3]);
+    let index = MeshIndex::new(&mesh);
+    let mut rng = Rng(11);
+    let (mut hint, mut bounded, mut reach) = (None, None, None);
+    let (mut inside, mut beyond) = (0, 0);
+    for _ in 0..3000 {
+        let p = random_vec(&mut rng) * 1.6;
+        let r = 0.3 * rng.unit();
+        let brute = (0..mesh.triangles.len())
+            .map(|f| point_triangle_distance2(p, &mesh.tri(f)))
+            .fold(f64::INFINITY, f64::min)
+            .sqrt();
+        let d = index.distance_with_hint(p, &mut hint);
+        assert!(
+            (d - brute).abs() <= 1e-12 * (1.0 + brute),
+            "{d} against {brute}"
+        );
+        match index.distance_within(p, r, &mut bounded) {
+            Some(x) => {
+                assert!(
+                    x <= r && (x - brute).abs() <= 1e-12 * (1.0 + brute),
+                    "{x} {brute} {r}"
+                );
+                inside += 1;
+            }
+            None => {
+                assert!(brute > r * (1.0 - 1e-12), "{brute} within {r} not found");
+                beyond += 1;
+            }
+        }
+        let near = index.within(p, r, &mut reach);
+        assert!(
+            near == (brute <= r) || (brute - r).abs() <= 1e-12,
+            "{brute} {r} {near}"
+        );
+    }
+    assert!(
+        inside > 100 && beyond > 100,
+        "{inside} inside, {beyond} beyond"
+    );
+    let corners = index.first_corners();
+    let mut expected: Vec<[u64; 3]> = index
+        .tris
+        .iter()
+        .map(|t| t[0].to_array().map(f64::to_bits))
+        .collect();
+    expected.sort_unstable();
+    expected.dedup();
+    let mut got: Vec<[u64; 3]> = corners
+        .points
+        .iter()
+        .map(|p| p.to_array().map(f64::to_bits))
+        .collect();
+    got.sort_unstable();
+    assert_eq!(got, expected);
+    assert_eq!(corners.bvh.len(), got.len());
+}
