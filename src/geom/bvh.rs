@@ -1,9 +1,13 @@
 //! A bounding-volume hierarchy over axis-aligned boxes, built once and queried many times.
 //!
-//! Items (triangles or points) are sorted along a Morton curve and grouped into leaves of a few
-//! items; the tree above them is a perfect binary tree stored in heap order, so it needs no child
-//! pointers and its boxes can be refitted level by level in parallel when positions change (the
-//! smoothing moves cage vertices every iteration). The node boxes are exact unions of the item
+//! The tree is a perfect binary tree stored in heap order over leaves of a few items (triangles
+//! or points), so it needs no child pointers and its boxes can be refitted level by level in
+//! parallel when positions change (the smoothing moves cage vertices every iteration). Each
+//! node's items are split between its children at the median of their box centres along the
+//! longest axis of their spread (a balanced kd split). An earlier build sorted the items along
+//! a Morton curve and cut that order into equal runs: a run across one of the curve's jumps
+//! holds two far-apart clusters in one box, and the point, clearance and overlap searches of a
+//! 250-vertex cage were a fifth to a quarter slower on it (BENCHMARKS.md, session 16). The node boxes are exact unions of the item
 //! boxes, so a query that prunes by box is conservative whatever the rounding.
 
 use glam::DVec3;
@@ -113,23 +117,14 @@ impl Bvh {
         if n == 0 {
             return Bvh::default();
         }
-        let scene = item_boxes
-            .par_iter()
-            .map(|b| Aabb::EMPTY.grow(b.center()))
-            .reduce(|| Aabb::EMPTY, Aabb::union);
-        let extent = (scene.max - scene.min).max(DVec3::splat(f64::MIN_POSITIVE));
-        let mut keyed: Vec<(u64, u32)> = item_boxes
+        let mut items: Vec<(DVec3, u32)> = item_boxes
             .par_iter()
             .enumerate()
-            .map(|(i, b)| {
-                let t = (b.center() - scene.min) / extent;
-                (morton(t), i as u32)
-            })
+            .map(|(i, b)| (b.center(), i as u32))
             .collect();
-        // Ties broken by index keep the build deterministic.
-        keyed.par_sort_unstable();
-        let order: Vec<u32> = keyed.into_iter().map(|(_, i)| i).collect();
         let leaves = n.div_ceil(LEAF).next_power_of_two();
+        split_at_medians(&mut items, 0, leaves, n, leaves);
+        let order: Vec<u32> = items.into_iter().map(|(_, i)| i).collect();
         let mut bvh = Bvh {
             boxes: vec![Aabb::EMPTY; 2 * leaves - 1],
             order,
@@ -377,18 +372,37 @@ pub fn box_box_distance2(a: &Aabb, b: &Aabb) -> f64 {
     d.length_squared()
 }
 
-/// Interleaves 21 bits of each coordinate (each in [0, 1]) into a 63-bit Morton code.
-fn morton(t: DVec3) -> u64 {
-    fn spread(v: f64) -> u64 {
-        let mut x = (v.clamp(0.0, 1.0) * ((1u64 << 21) - 1) as f64) as u64;
-        x = (x | (x << 32)) & 0x001f_0000_0000_ffff;
-        x = (x | (x << 16)) & 0x001f_0000_ff00_00ff;
-        x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
-        x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
-        x = (x | (x << 2)) & 0x1249_2492_4924_9249;
-        x
+/// Orders `items`, the items of the leaves `a..b` of a tree of `leaves` leaves over `n` items,
+/// so that each node's items are split between its two children at the median of their centres
+/// along the longest axis of their spread (ties by index, so the build is deterministic).
+fn split_at_medians(items: &mut [(DVec3, u32)], a: usize, b: usize, n: usize, leaves: usize) {
+    if b - a <= 1 {
+        return;
     }
-    spread(t.x) | (spread(t.y) << 1) | (spread(t.z) << 2)
+    let m = (a + b) / 2;
+    let k = m * n / leaves - a * n / leaves;
+    let spread = items.iter().fold(Aabb::EMPTY, |acc, &(c, _)| acc.grow(c));
+    let e = spread.max - spread.min;
+    let axis = if e.x >= e.y && e.x >= e.z {
+        0
+    } else if e.y >= e.z {
+        1
+    } else {
+        2
+    };
+    items.select_nth_unstable_by(k, |(p, i), (q, j)| {
+        p[axis].total_cmp(&q[axis]).then(i.cmp(j))
+    });
+    let (lo, hi) = items.split_at_mut(k);
+    if lo.len() + hi.len() > 4096 {
+        rayon::join(
+            || split_at_medians(lo, a, m, n, leaves),
+            || split_at_medians(hi, m, b, n, leaves),
+        );
+    } else {
+        split_at_medians(lo, a, m, n, leaves);
+        split_at_medians(hi, m, b, n, leaves);
+    }
 }
 
 #[cfg(test)]
@@ -445,6 +459,45 @@ mod tests {
             let (_, got) = bvh.nearest(p, d2).unwrap();
             let want = (0..777u32).map(d2).fold(f64::INFINITY, f64::min);
             assert_eq!(got, want);
+        }
+    }
+
+    /// The items of every inner node split at a median: along some axis, no centre on the
+    /// first child's side is beyond any centre on the second's, and the first child holds the
+    /// share of the items its leaves are due.
+    #[test]
+    fn every_node_splits_its_items_at_a_median() {
+        for n in [2, 3, 9, 64, 1000, 4099, 9000] {
+            let b = boxes(n);
+            let bvh = Bvh::build(&b);
+            let items = |k: usize| -> Vec<DVec3> {
+                let mut out = vec![];
+                let mut stack = vec![k];
+                while let Some(j) = stack.pop() {
+                    if bvh.is_leaf(j) {
+                        out.extend(bvh.leaf_items(j).iter().map(|&i| b[i as usize].center()));
+                    } else {
+                        stack.extend([2 * j + 1, 2 * j + 2]);
+                    }
+                }
+                out
+            };
+            for k in 0..bvh.leaves - 1 {
+                let (lo, hi) = (items(2 * k + 1), items(2 * k + 2));
+                let split = (0..3).any(|a| {
+                    let top = lo.iter().map(|c| c[a]).fold(f64::NEG_INFINITY, f64::max);
+                    hi.iter().all(|c| c[a] >= top)
+                });
+                assert!(
+                    split,
+                    "n = {n}: node {k} does not split its items along an axis"
+                );
+                let (wl, wh) = (lo.len() as i64, hi.len() as i64);
+                assert!(
+                    (wl - wh).abs() <= 1,
+                    "n = {n}: node {k} holds {wl} and {wh}"
+                );
+            }
         }
     }
 
