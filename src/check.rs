@@ -36,7 +36,7 @@ pub struct CheckOptions {
     /// Smallest gap allowed between cage and mesh, absolute; zero asks only that they do not
     /// touch. Default value: 0.
     pub margin: f64,
-    /// Points sampled on the cage for the distance figures. Default value: 10000.
+    /// Points sampled on the cage for the mean distance. Default value: 10000.
     pub samples: usize,
     /// Compute the mesh's convex hull for the hull volume ratio. Default value: true.
     pub hull: bool,
@@ -180,8 +180,14 @@ pub struct Tightness {
     pub volume_ratio: Option<f64>,
     /// Cage volume over the volume of the mesh's convex hull.
     pub hull_volume_ratio: Option<f64>,
-    /// Largest distance from a cage point to the mesh, over the mesh's box diagonal.
+    /// Largest distance from a point of the cage's surface to the mesh (the one-sided Hausdorff
+    /// distance), over the mesh's box diagonal: the farthest point found by a branch and bound
+    /// over the cage's faces, which [`Tightness::hausdorff_upper`] brackets.
     pub hausdorff: f64,
+    /// An upper bound of the same distance, within a hundredth of `hausdorff` (`None` in the
+    /// rare case the search stopped first at its cap of splits): no point of the cage is
+    /// farther from the mesh.
+    pub hausdorff_upper: Option<f64>,
     /// Mean distance from a cage point to the mesh, over the mesh's box diagonal.
     pub mean_distance: f64,
 }
@@ -445,12 +451,15 @@ fn tightness(
     let diag = (index.bounds.max - index.bounds.min)
         .length()
         .max(f64::MIN_POSITIVE);
-    let (hausdorff, mean) = cage_to_mesh_distances(cage, ctris, index, samples);
+    let mean = mean_distance(cage, ctris, index, samples);
+    // Within a hundredth, or a billionth of the diagonal for a cage at the mesh.
+    let (hausdorff, upper) = hausdorff_bounds(ctris, index, 0.01, 1e-9 * diag, HAUSDORFF_SPLITS);
     let mesh_volume = mf.watertight.then(|| mesh.signed_volume().abs());
     Tightness {
         volume_ratio: mesh_volume.filter(|&v| v > 0.0).map(|v| volume / v),
         hull_volume_ratio: hull.map(|h| volume / h),
         hausdorff: hausdorff / diag,
+        hausdorff_upper: upper.map(|u| u / diag),
         mean_distance: mean / diag,
     }
 }
@@ -601,17 +610,19 @@ fn vertices_not_inside(
         .count()
 }
 
-/// Largest and mean distance from points spread over the cage to the mesh: every cage vertex,
-/// and inside each face a barycentric lattice dense in proportion to its area (about `samples`
-/// points in all, at least one per face).
-fn cage_to_mesh_distances(
-    cage: &TriMesh,
-    ctris: &[Tri],
-    index: &MeshIndex,
-    samples: usize,
-) -> (f64, f64) {
+/// Splits of cage faces [`hausdorff_bounds`] may make (at most about 170 MB of open pieces):
+/// the shared meshes' cages of 250 and 1000 vertices close the bracket in 3,000 to 41,000.
+const HAUSDORFF_SPLITS: usize = 500_000;
+
+/// Pieces [`hausdorff_bounds`] splits at once.
+const SPLIT_BATCH: usize = 64;
+
+/// Mean distance from points spread over the cage to the mesh: every cage vertex, and inside
+/// each face a barycentric lattice dense in proportion to its area (about `samples` points in
+/// all, at least one per face).
+fn mean_distance(cage: &TriMesh, ctris: &[Tri], index: &MeshIndex, samples: usize) -> f64 {
     if ctris.is_empty() || index.tris.is_empty() {
-        return (0.0, 0.0);
+        return 0.0;
     }
     let area: f64 = ctris
         .iter()
@@ -654,7 +665,171 @@ fn cage_to_mesh_distances(
                 .collect::<Vec<_>>()
         })
         .collect();
-    let max = d.iter().copied().fold(0.0, f64::max);
-    let mean = d.iter().sum::<f64>() / d.len() as f64;
-    (max, mean)
+    d.iter().sum::<f64>() / d.len() as f64
+}
+
+/// A piece still open in the search of [`hausdorff_bounds`], ordered by its upper bound's bits.
+struct Open(u64, Piece);
+
+impl PartialEq for Open {
+    fn eq(&self, o: &Open) -> bool {
+        self.0 == o.0
+    }
+}
+
+impl Eq for Open {}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, o: &Open) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+impl Ord for Open {
+    fn cmp(&self, o: &Open) -> std::cmp::Ordering {
+        self.0.cmp(&o.0)
+    }
+}
+
+/// A piece of a cage face in the search of [`hausdorff_bounds`]: its corners, each corner's
+/// distance to the mesh and nearest mesh face.
+#[derive(Clone, Copy)]
+struct Piece {
+    corners: Tri,
+    dist: [f64; 3],
+    near: [u32; 3],
+}
+
+impl Piece {
+    /// An upper bound of the distance to the mesh over the piece: the distance to one mesh face
+    /// is convex, so over the piece it is largest at a corner, and the mesh is no farther than
+    /// any one face (each corner's nearest is tried); and the distance is 1-Lipschitz, so no
+    /// point is farther than its nearest corner's distance plus the longest edge over sqrt 3
+    /// (no point of a triangle is farther than that from all three corners).
+    /// The piece split in four at its edges' midpoints, measured by `measure` (a point's
+    /// distance and nearest mesh face, the search started at the face given).
+    fn split(&self, measure: &(impl Fn(DVec3, u32) -> (f64, u32) + Sync)) -> [Piece; 4] {
+        let [a, b, c] = self.corners;
+        let mids = [(a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5];
+        // Each midpoint's search starts at the nearest mesh face of the corner before it.
+        let [ab, bc, ca] = [0, 1, 2].map(|i| measure(mids[i], self.near[i]));
+        let [da, db, dc] = [0, 1, 2].map(|k| (self.dist[k], self.near[k]));
+        [
+            ([a, mids[0], mids[2]], [da, ab, ca]),
+            ([mids[0], b, mids[1]], [ab, db, bc]),
+            ([mids[2], mids[1], c], [ca, bc, dc]),
+            ([mids[0], mids[1], mids[2]], [ab, bc, ca]),
+        ]
+        .map(|(corners, dn)| Piece {
+            corners,
+            dist: dn.map(|x| x.0),
+            near: dn.map(|x| x.1),
+        })
+    }
+
+    fn upper(&self, index: &MeshIndex) -> f64 {
+        let c = &self.corners;
+        let convex = self
+            .near
+            .iter()
+            .map(|&m| {
+                let t = &index.tris[m as usize];
+                c.iter()
+                    .map(|&p| predicates::point_triangle_distance2(p, t))
+                    .fold(0.0, f64::max)
+                    .sqrt()
+            })
+            .fold(f64::INFINITY, f64::min);
+        let longest = (c[1] - c[0])
+            .length()
+            .max((c[2] - c[1]).length())
+            .max((c[0] - c[2]).length());
+        let lipschitz = self.dist.iter().copied().fold(0.0, f64::max) + longest / 3f64.sqrt();
+        convex.min(lipschitz)
+    }
+}
+
+/// The largest distance from the cage's surface to the mesh (the one-sided Hausdorff distance),
+/// bracketed: a lower bound (the farthest point measured) and an upper bound within `rel` of it
+/// (or `abs`, absolute, when larger). A branch and bound over the faces, split in four where
+/// the upper bound of [`Piece::upper`] is still above the bracket, farthest first; `None` for
+/// the upper bound when `max_splits` splits did not close the bracket.
+fn hausdorff_bounds(
+    ctris: &[Tri],
+    index: &MeshIndex,
+    rel: f64,
+    abs: f64,
+    max_splits: usize,
+) -> (f64, Option<f64>) {
+    use std::collections::BinaryHeap;
+    if ctris.is_empty() || index.tris.is_empty() {
+        return (0.0, Some(0.0));
+    }
+    let measure = |p: DVec3, from: u32| {
+        let mut hint = (from != u32::MAX).then_some(from);
+        let d = index.distance_with_hint(p, &mut hint);
+        (d, hint.unwrap_or(0))
+    };
+    let pieces: Vec<Piece> = ctris
+        .par_iter()
+        .map(|t| {
+            let m0 = measure(t[0], u32::MAX);
+            let m = [m0, measure(t[1], m0.1), measure(t[2], m0.1)];
+            Piece {
+                corners: *t,
+                dist: m.map(|x| x.0),
+                near: m.map(|x| x.1),
+            }
+        })
+        .collect();
+    let mut lower = pieces.iter().flat_map(|p| p.dist).fold(0.0, f64::max);
+    // Pieces by their upper bound, the largest first (non-negative floats order like their
+    // bits); a piece split is dropped, so the memory is the pieces still open.
+    let mut heap: BinaryHeap<Open> = pieces
+        .into_iter()
+        .map(|p| Open(p.upper(index).to_bits(), p))
+        .collect();
+    let mut splits = 0;
+    // The largest upper bound of a piece left out of the search as within the bracket.
+    let mut dropped = 0.0f64;
+    loop {
+        let open = |heap: &BinaryHeap<Open>, lower: f64| {
+            heap.peek()
+                .map(|Open(ub, _)| f64::from_bits(*ub))
+                .filter(|&u| u > lower + (lower * rel).max(abs))
+        };
+        if open(&heap, lower).is_none() {
+            let top = heap.peek().map_or(0.0, |Open(ub, _)| f64::from_bits(*ub));
+            return (lower, Some(top.max(dropped).max(lower)));
+        }
+        if splits >= max_splits {
+            return (lower, None);
+        }
+        // The farthest open pieces are split together, on rayon's threads; the batch depends
+        // only on the search so far, so the result does not depend on the thread count.
+        let mut batch = Vec::with_capacity(SPLIT_BATCH);
+        while batch.len() < SPLIT_BATCH && splits + batch.len() < max_splits {
+            if open(&heap, lower).is_none() {
+                break;
+            }
+            if let Some(Open(_, p)) = heap.pop() {
+                batch.push(p);
+            }
+        }
+        splits += batch.len();
+        let children: Vec<[(f64, Piece); 4]> = batch
+            .par_iter()
+            .map(|p| p.split(&measure).map(|q| (q.upper(index), q)))
+            .collect();
+        for &(_, q) in children.iter().flatten() {
+            lower = q.dist.iter().copied().fold(lower, f64::max);
+        }
+        for (u, q) in children.into_iter().flatten() {
+            if u > lower + (lower * rel).max(abs) {
+                heap.push(Open(u.to_bits(), q));
+            } else {
+                dropped = dropped.max(u);
+            }
+        }
+    }
 }

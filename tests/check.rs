@@ -147,3 +147,65 @@ fn triangle_shape_counts_the_slivers_and_the_median_smallest_angle() {
     assert!((s.median_smallest_angle - thin).abs() < 1e-9, "{s:?}");
     assert!((s.smallest_angle - thin).abs() < 1e-9, "{s:?}");
 }
+
+/// Outside a convex mesh the distance to it is convex, so over each face of a cage its
+/// largest value is at a corner: the cage's one-sided Hausdorff distance is its farthest
+/// vertex's. The branch and bound must report exactly that, and bracket it within a hundredth.
+#[test]
+fn the_hausdorff_distance_around_a_convex_mesh_is_its_farthest_corner() {
+    let mesh = icosphere(2, 0.2, [0.1, -0.05, 0.0]);
+    let cage = sphere([0.0; 3], 1.0, 6);
+    let index = cagegen::MeshIndex::new(&mesh);
+    let farthest = cage
+        .positions
+        .iter()
+        .map(|&p| index.closest_point(glam::DVec3::from(p)).unwrap().1)
+        .fold(0.0, f64::max);
+    let r = check(&mesh, &cage, &CheckOptions::default());
+    let b = mesh.bounds();
+    let diag = (b.max - b.min).length();
+    let t = &r.tightness;
+    let (lo, hi) = (t.hausdorff * diag, t.hausdorff_upper.unwrap() * diag);
+    assert!(
+        (lo - farthest).abs() <= 1e-12 * farthest,
+        "{lo} against {farthest}"
+    );
+    assert!(hi >= farthest && hi <= 1.01 * lo, "{lo} .. {hi}");
+}
+
+/// Around a torus the distance is not convex: on a flat box close around it, it peaks inside
+/// the bottom face, below the hole (about 0.82 there, 0.77 at the farthest corner). The bracket
+/// must hold the farthest of dense samples of the box's faces (39,621 points a triangle), and
+/// the farthest point found must be within a hundredth of it.
+#[test]
+fn the_hausdorff_bracket_holds_the_farthest_of_dense_samples() {
+    let mesh = torus(1.0, 0.3, 48, 24);
+    let cage = cuboid([-1.32, -1.4, -0.5], [1.4, 1.35, 0.45]);
+    let index = cagegen::MeshIndex::new(&mesh);
+    let mut dense = 0.0f64;
+    for t in &cage.triangles {
+        let [a, b, c] = t.map(|i| glam::DVec3::from(cage.positions[i as usize]));
+        const K: usize = 280;
+        for i in 0..=K {
+            for j in 0..=K - i {
+                let (u, w) = (i as f64 / K as f64, j as f64 / K as f64);
+                let p = a + (b - a) * u + (c - a) * w;
+                dense = dense.max(index.closest_point(p).unwrap().1);
+            }
+        }
+    }
+    let r = check(&mesh, &cage, &CheckOptions::default());
+    let b = mesh.bounds();
+    let diag = (b.max - b.min).length();
+    let t = &r.tightness;
+    let (lo, hi) = (t.hausdorff * diag, t.hausdorff_upper.unwrap() * diag);
+    assert!(
+        dense <= hi * (1.0 + 1e-12),
+        "dense samples reach {dense}, above {hi}"
+    );
+    assert!(
+        lo * 1.01 >= dense && hi <= 1.01 * lo,
+        "{lo} .. {hi} against {dense}"
+    );
+    assert!(dense > 0.8, "the farthest point is below the hole: {dense}");
+}

@@ -750,10 +750,11 @@ fn run_check(a: &CheckArgs) -> Result<u8, Failure> {
     let t = &r.tightness;
     let ratio = |v: Option<f64>| v.map_or("n/a".into(), |v| format!("{v:.4}"));
     println!(
-        "tightness: volume / mesh volume {}, volume / hull volume {}, Hausdorff {:.4}, mean distance {:.4} (of the box diagonal)",
+        "tightness: volume / mesh volume {}, volume / hull volume {}, Hausdorff {:.4} (at most {}), mean distance {:.4} (of the box diagonal)",
         ratio(t.volume_ratio),
         ratio(t.hull_volume_ratio),
         t.hausdorff,
+        ratio(t.hausdorff_upper),
         t.mean_distance
     );
     let sh = &r.cage.shape;
