@@ -148,6 +148,14 @@ fn triangle_shape_counts_the_slivers_and_the_median_smallest_angle() {
     assert!((s.smallest_angle - thin).abs() < 1e-9, "{s:?}");
 }
 
+/// The checker's bracket of the cage-to-mesh Hausdorff distance, absolute.
+fn hausdorff_bracket(mesh: &cagegen::TriMesh, cage: &cagegen::TriMesh) -> (f64, f64) {
+    let t = check(mesh, cage, &CheckOptions::default()).tightness;
+    let b = mesh.bounds();
+    let diag = (b.max - b.min).length();
+    (t.hausdorff * diag, t.hausdorff_upper.unwrap() * diag)
+}
+
 /// Outside a convex mesh the distance to it is convex, so over each face of a cage its
 /// largest value is at a corner: the cage's one-sided Hausdorff distance is its farthest
 /// vertex's. The branch and bound must report exactly that, and bracket it within a hundredth.
@@ -161,11 +169,7 @@ fn the_hausdorff_distance_around_a_convex_mesh_is_its_farthest_corner() {
         .iter()
         .map(|&p| index.closest_point(glam::DVec3::from(p)).unwrap().1)
         .fold(0.0, f64::max);
-    let r = check(&mesh, &cage, &CheckOptions::default());
-    let b = mesh.bounds();
-    let diag = (b.max - b.min).length();
-    let t = &r.tightness;
-    let (lo, hi) = (t.hausdorff * diag, t.hausdorff_upper.unwrap() * diag);
+    let (lo, hi) = hausdorff_bracket(&mesh, &cage);
     assert!(
         (lo - farthest).abs() <= 1e-12 * farthest,
         "{lo} against {farthest}"
@@ -194,11 +198,7 @@ fn the_hausdorff_bracket_holds_the_farthest_of_dense_samples() {
             }
         }
     }
-    let r = check(&mesh, &cage, &CheckOptions::default());
-    let b = mesh.bounds();
-    let diag = (b.max - b.min).length();
-    let t = &r.tightness;
-    let (lo, hi) = (t.hausdorff * diag, t.hausdorff_upper.unwrap() * diag);
+    let (lo, hi) = hausdorff_bracket(&mesh, &cage);
     assert!(
         dense <= hi * (1.0 + 1e-12),
         "dense samples reach {dense}, above {hi}"
