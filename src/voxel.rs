@@ -465,15 +465,21 @@ pub fn resolution_from_sparse_factor(vertices: usize, sparse_factor: f64) -> usi
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::frame::{frame, FrameKind};
+    use crate::frame::{frame, Frame, FrameKind};
 
-    #[test]
-    fn resolution_spanning_inverts_the_grid_sizing() {
+    /// One triangle reaching `x` along the first axis, and its axis frame.
+    fn triangle_frame(x: f64) -> (TriMesh, Frame) {
         let m = TriMesh::new(
-            vec![[0.0, 0.0, 0.0], [3.0, 0.2, 0.1], [0.3, 1.0, 0.7]],
+            vec![[0.0, 0.0, 0.0], [x, 0.2, 0.1], [0.3, 1.0, 0.7]],
             vec![[0, 1, 2]],
         );
         let f = frame(&m, FrameKind::Axis).unwrap();
+        (m, f)
+    }
+
+    #[test]
+    fn resolution_spanning_inverts_the_grid_sizing() {
+        let (_, f) = triangle_frame(3.0);
         let lmax = f.extent().max_element();
         for n in [2, 7, 16, 74, 295, 1024, 4096] {
             for d in [0.0, 0.1, 0.25] {
@@ -486,11 +492,7 @@ mod tests {
 
     #[test]
     fn a_refined_grid_splits_only_its_slabs_and_marks_what_its_boxes_meet() {
-        let m = TriMesh::new(
-            vec![[0.0, 0.0, 0.0], [1.0, 0.2, 0.1], [0.3, 1.0, 0.7]],
-            vec![[0, 1, 2]],
-        );
-        let f = frame(&m, FrameKind::Axis).unwrap();
+        let (m, f) = triangle_frame(1.0);
         let g0 = Grid::new(&f, 6, 0.1);
         let w = g0.voxel;
         let slabs = [
