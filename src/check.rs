@@ -708,11 +708,11 @@ impl Piece {
     /// (no point of a triangle is farther than that from all three corners).
     /// The piece split in four at its edges' midpoints, measured by `measure` (a point's
     /// distance and nearest mesh face, the search started at the face given).
-    fn split(&self, measure: &(impl Fn(DVec3, u32) -> (f64, u32) + Sync)) -> [Piece; 4] {
+    fn split(&self, measure: &(impl Fn(DVec3, Option<u32>) -> (f64, u32) + Sync)) -> [Piece; 4] {
         let [a, b, c] = self.corners;
         let mids = [(a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5];
         // Each midpoint's search starts at the nearest mesh face of the corner before it.
-        let [ab, bc, ca] = [0, 1, 2].map(|i| measure(mids[i], self.near[i]));
+        let [ab, bc, ca] = [0, 1, 2].map(|i| measure(mids[i], Some(self.near[i])));
         let [da, db, dc] = [0, 1, 2].map(|k| (self.dist[k], self.near[k]));
         [
             ([a, mids[0], mids[2]], [da, ab, ca]),
@@ -765,16 +765,18 @@ fn hausdorff_bounds(
     if ctris.is_empty() || index.tris.is_empty() {
         return (0.0, Some(0.0));
     }
-    let measure = |p: DVec3, from: u32| {
-        let mut hint = (from != u32::MAX).then_some(from);
+    let measure = |p: DVec3, from: Option<u32>| {
+        let mut hint = from;
         let d = index.distance_with_hint(p, &mut hint);
         (d, hint.unwrap_or(0))
     };
+    // Whether an upper bound `u` is within the bracket of the farthest point found, `lower`.
+    let closed = |u: f64, lower: f64| u <= lower + (lower * rel).max(abs);
     let pieces: Vec<Piece> = ctris
         .par_iter()
         .map(|t| {
-            let m0 = measure(t[0], u32::MAX);
-            let m = [m0, measure(t[1], m0.1), measure(t[2], m0.1)];
+            let m0 = measure(t[0], None);
+            let m = [m0, measure(t[1], Some(m0.1)), measure(t[2], Some(m0.1))];
             Piece {
                 corners: *t,
                 dist: m.map(|x| x.0),
@@ -792,13 +794,13 @@ fn hausdorff_bounds(
     let mut splits = 0;
     // The largest upper bound of a piece left out of the search as within the bracket.
     let mut dropped = 0.0f64;
+    // Whether the farthest piece still open is outside the bracket.
+    let open = |heap: &BinaryHeap<Open>, lower: f64| {
+        heap.peek()
+            .is_some_and(|Open(ub, _)| !closed(f64::from_bits(*ub), lower))
+    };
     loop {
-        let open = |heap: &BinaryHeap<Open>, lower: f64| {
-            heap.peek()
-                .map(|Open(ub, _)| f64::from_bits(*ub))
-                .filter(|&u| u > lower + (lower * rel).max(abs))
-        };
-        if open(&heap, lower).is_none() {
+        if !open(&heap, lower) {
             let top = heap.peek().map_or(0.0, |Open(ub, _)| f64::from_bits(*ub));
             return (lower, Some(top.max(dropped).max(lower)));
         }
@@ -809,7 +811,7 @@ fn hausdorff_bounds(
         // only on the search so far, so the result does not depend on the thread count.
         let mut batch = Vec::with_capacity(SPLIT_BATCH);
         while batch.len() < SPLIT_BATCH && splits + batch.len() < max_splits {
-            if open(&heap, lower).is_none() {
+            if !open(&heap, lower) {
                 break;
             }
             if let Some(Open(_, p)) = heap.pop() {
@@ -825,10 +827,10 @@ fn hausdorff_bounds(
             lower = q.dist.iter().copied().fold(lower, f64::max);
         }
         for (u, q) in children.into_iter().flatten() {
-            if u > lower + (lower * rel).max(abs) {
-                heap.push(Open(u.to_bits(), q));
-            } else {
+            if closed(u, lower) {
                 dropped = dropped.max(u);
+            } else {
+                heap.push(Open(u.to_bits(), q));
             }
         }
     }

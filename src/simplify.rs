@@ -641,11 +641,7 @@ impl<'a> State<'a> {
             if self.cage.face_alive(f) {
                 for k in 0..3 {
                     let (a, b) = (t[k], t[(k + 1) % 3]);
-                    let blocked = self.refused.get(&(a, b)).is_some_and(|r| {
-                        r.versions == (self.version[a as usize], self.version[b as usize])
-                            && self.reach < r.reach
-                    });
-                    if a < b && !blocked {
+                    if a < b && self.trusted_refusal(a, b).is_none() {
                         self.push_edge(heap, a, b);
                     }
                 }
@@ -837,14 +833,21 @@ impl<'a> State<'a> {
     /// `keep` or `merged` for a corner (no other face changed), and the reach has not grown to
     /// take in a point that was out of it.
     fn refusal_holds(&self, a: u32, b: u32, keep: usize, merged: usize) -> bool {
+        self.trusted_refusal(a, b).is_some_and(|r| {
+            r.deciders.as_ref().is_some_and(|d| {
+                d.binary_search(&(keep as u32)).is_err()
+                    && d.binary_search(&(merged as u32)).is_err()
+            })
+        })
+    }
+
+    /// The refusal of edge (`a`, `b`) while it is trusted as it stands: its ends' versions
+    /// are those it was refused (or renewed) at, and the reach has not grown to its bound.
+    fn trusted_refusal(&self, a: u32, b: u32) -> Option<&Refused> {
         let (a, b) = (a.min(b), a.max(b));
-        self.refused.get(&(a, b)).is_some_and(|r| {
+        self.refused.get(&(a, b)).filter(|r| {
             r.versions == (self.version[a as usize], self.version[b as usize])
                 && self.reach < r.reach
-                && r.deciders.as_ref().is_some_and(|d| {
-                    d.binary_search(&(keep as u32)).is_err()
-                        && d.binary_search(&(merged as u32)).is_err()
-                })
         })
     }
 

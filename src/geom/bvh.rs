@@ -7,8 +7,9 @@
 //! longest axis of their spread (a balanced kd split). An earlier build sorted the items along
 //! a Morton curve and cut that order into equal runs: a run across one of the curve's jumps
 //! holds two far-apart clusters in one box, and the point, clearance and overlap searches of a
-//! 250-vertex cage were a fifth to a quarter slower on it (BENCHMARKS.md, session 16). The node boxes are exact unions of the item
-//! boxes, so a query that prunes by box is conservative whatever the rounding.
+//! 250-vertex cage were a fifth to a quarter slower on it (BENCHMARKS.md, session 16). The node
+//! boxes are exact unions of the item boxes, so a query that prunes by box is conservative
+//! whatever the rounding.
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -372,6 +373,10 @@ pub fn box_box_distance2(a: &Aabb, b: &Aabb) -> f64 {
     d.length_squared()
 }
 
+/// Items above which a node's two halves are ordered on rayon's threads: below it the tasks
+/// cost more than they save.
+const PARALLEL_SPLIT: usize = 4096;
+
 /// Orders `items`, the items of the leaves `a..b` of a tree of `leaves` leaves over `n` items,
 /// so that each node's items are split between its two children at the median of their centres
 /// along the longest axis of their spread (ties by index, so the build is deterministic).
@@ -393,8 +398,9 @@ fn split_at_medians(items: &mut [(DVec3, u32)], a: usize, b: usize, n: usize, le
     items.select_nth_unstable_by(k, |(p, i), (q, j)| {
         p[axis].total_cmp(&q[axis]).then(i.cmp(j))
     });
+    let parallel = items.len() > PARALLEL_SPLIT;
     let (lo, hi) = items.split_at_mut(k);
-    if lo.len() + hi.len() > 4096 {
+    if parallel {
         rayon::join(
             || split_at_medians(lo, a, m, n, leaves),
             || split_at_medians(hi, m, b, n, leaves),
