@@ -36,8 +36,12 @@
 //! what the Hausdorff distance measures, so last come rounds that split an edge
 //! of the face farthest from the mesh, pull the new vertex in, and collapse the cheapest edge
 //! elsewhere with the reach set to the farthest distance so far (so no collapse puts a point
-//! farther out); the cage of the smallest farthest distance is kept.
+//! farther out); the cage of the smallest farthest distance is kept. Last, up to two rounds
+//! of relaxation, flips that widen triangles (between faces up to 60 degrees apart) and
+//! tightening, each kept only if the volume, the farthest distance and the triangle shapes
+//! are all no worse (`reshaped`).
 
+use crate::check::TriangleShape;
 use crate::geom::bvh::Aabb;
 use crate::geom::predicates::{closest_point_triangle, smallest_angle, tri_aabb, Tri};
 use crate::guard::{Collapse, Flip, GuardedCage, Refusal, Tolerances};
@@ -167,6 +171,16 @@ const UNSTICK_ROUNDS: usize = 4;
 /// hardly moves the surface) ...
 const SHAPE_FLAT: f64 = 30.0;
 
+/// After the refinement ([`reshaped`]), shape flips between faces whose normals are up to
+/// this many degrees apart, in rounds kept only when no figure gets worse. At 250 vertices the
+/// Kitten went from 1.6 % of its triangles under 10 degrees and a median smallest angle of
+/// 36.5 to 1.0 % and 37.1 (1.4 % and 36.7 with [`SHAPE_FLAT`] alone); the elephant's rounds at
+/// 45 or 60 degrees raise its Hausdorff distance from 1.8 % to 2.6 % and are not kept.
+const RESHAPE_FLAT: f64 = 60.0;
+
+/// Rounds of [`reshaped`], at most.
+const RESHAPE_ROUNDS: usize = 2;
+
 /// ... that raise the pair's smallest angle by at least this many degrees.
 const SHAPE_GAIN: f64 = 1.0;
 
@@ -255,6 +269,9 @@ struct State<'a> {
     /// Each face's farthest lattice point from the mesh and the corner starting the edge
     /// nearest it ([`State::farthest_face`]), NaN until asked for and whenever the face changes.
     face_far: Vec<(f64, usize)>,
+    /// Largest angle, in degrees, between the normals of two faces a shape flip may flip
+    /// between ([`SHAPE_FLAT`], or [`RESHAPE_FLAT`] in [`reshaped`]).
+    shape_flat: f64,
     /// Whether the volume-lowering flips keep [`FLIP_SMALLEST_ANGLE`] (the polish's last
     /// rounds).
     keep_shape: bool,
@@ -310,10 +327,50 @@ pub(crate) fn simplify_within(
         }
         run.polish();
         let (p, t) = run.refine(target, keep_going)?;
+        let (p, t) = reshaped(p, t, index, (margin, reach));
         at_target(target, p, t);
     }
     run.stats.vertices = run.st.alive();
     Ok(run.stats)
+}
+
+/// The cage (`positions`, `triangles`) after up to [`RESHAPE_ROUNDS`] rounds of relaxation,
+/// shape flips and tightening, each kept only when it leaves the cage's volume, its farthest
+/// point from the mesh (over the lattice [`State::farthest_face`] measures, and the vertices)
+/// and its share of triangles under 10 degrees no larger, and its median smallest angle no
+/// smaller: shape flips between faces up to [`RESHAPE_FLAT`] degrees apart first,
+/// the polish's [`SHAPE_FLAT`] when that round is not kept. The refinement's splits and
+/// collapses leave slivers behind, and the polish's flips, held to nearly coplanar faces while
+/// the volume still falls, leave needles on curved parts.
+fn reshaped(
+    positions: Vec<DVec3>,
+    triangles: Vec<[u32; 3]>,
+    index: &MeshIndex,
+    (margin, reach): (f64, f64),
+) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    let mut kept = (positions, triangles);
+    let measure = |st: &mut State| (st.volume(), st.farthest(), st.shape());
+    let mut at = measure(&mut State::new(&kept.0, &kept.1, index, margin, reach));
+    for _ in 0..RESHAPE_ROUNDS {
+        let round = [RESHAPE_FLAT, SHAPE_FLAT].into_iter().find_map(|flat| {
+            let mut st = State::new(&kept.0, &kept.1, index, margin, reach);
+            st.keep_shape = true;
+            st.shape_flat = flat;
+            let moved = st.relax() + st.tighten(1);
+            let now = measure(&mut st);
+            let no_worse = now.0 <= at.0
+                && now.1 <= at.1
+                && now.2.under_10_degrees <= at.2.under_10_degrees
+                && now.2.median_smallest_angle >= at.2.median_smallest_angle;
+            (moved > 0 && no_worse).then(|| (st.compact(), now))
+        });
+        let Some((cage, now)) = round else {
+            break;
+        };
+        kept = cage;
+        at = now;
+    }
+    kept
 }
 
 /// The cage being simplified, with its queue of candidate edges.
@@ -625,6 +682,7 @@ impl<'a> State<'a> {
             face_hint: vec![u32::MAX; triangles.len()],
             face_far: vec![(f64::NAN, 0); triangles.len()],
             keep_shape: false,
+            shape_flat: SHAPE_FLAT,
         }
     }
 
@@ -1020,7 +1078,7 @@ impl<'a> State<'a> {
     /// pair's smallest angle by [`SHAPE_GAIN`], when the guarded cage accepts it; returns the
     /// flips done. The volume may rise a little; the tightening that follows takes it back.
     fn shape_flips(&mut self) -> usize {
-        let cos_flat = SHAPE_FLAT.to_radians().cos();
+        let cos_flat = self.shape_flat.to_radians().cos();
         self.flip_edges(|st, f, a, b| st.try_shape_flip(f, a, b, cos_flat))
     }
 
@@ -1391,6 +1449,22 @@ impl<'a> State<'a> {
         best
     }
 
+    /// The shape figures of the live faces.
+    fn shape(&self) -> TriangleShape {
+        let tris: Vec<Tri> = (0..self.cage.triangles().len())
+            .filter(|&f| self.cage.face_alive(f))
+            .map(|f| self.cage.corners(f as u32))
+            .collect();
+        TriangleShape::of(&tris)
+    }
+
+    /// The farthest distance from the mesh that [`State::farthest_face`] and
+    /// [`State::farthest_vertex`] find.
+    fn farthest(&mut self) -> f64 {
+        let face = self.farthest_face().map_or(0.0, |f| f.1);
+        face.max(self.farthest_vertex().1)
+    }
+
     /// The live vertex farthest from the mesh, and its distance.
     fn farthest_vertex(&self) -> (u32, f64) {
         (0..self.cage.positions().len())
@@ -1611,12 +1685,6 @@ mod tests {
         assert!(r.enclosure.min_gap >= margin);
     }
 
-    /// The farthest distance from the mesh of a cage's vertices and face lattice points.
-    fn farthest(st: &mut State) -> f64 {
-        let face = st.farthest_face().map_or(0.0, |f| f.1);
-        face.max(st.farthest_vertex().1)
-    }
-
     thread_local! {
         /// Refusals held without a try on this thread ([`State::audit_held`]).
         pub(super) static HELD: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
@@ -1673,15 +1741,48 @@ mod tests {
         let go = |_: usize| true;
         run.collapse_to(60, &go).unwrap();
         run.polish();
-        let before = farthest(&mut run.st);
+        let before = run.st.farthest();
         let (p, t) = run.refine(60, &go).unwrap();
         assert_eq!(p.len(), 60);
         let mut after = State::new(&p, &t, &index, margin, FIRST_REACH * margin);
         assert!(
-            farthest(&mut after) <= before,
+            after.farthest() <= before,
             "{} > {before}",
-            farthest(&mut after)
+            after.farthest()
         );
         assert_valid(&mesh, &p, t, margin);
+    }
+
+    /// The reshaping after the refinement, on the torus's 120-vertex cage: the count, the
+    /// validity, the volume, the farthest point and both shape figures are no worse, and at
+    /// least one round is kept (its smallest triangles get wider).
+    #[test]
+    fn reshaping_leaves_the_cage_no_worse_and_better_shaped() {
+        let mesh = torus(64, 24);
+        let (pos, tris, margin) = voxel_cage(&mesh);
+        let index = MeshIndex::new(&mesh);
+        let reach = FIRST_REACH * margin;
+        let mut run = Collapses::new(State::new(&pos, &tris, &index, margin, reach));
+        let go = |_: usize| true;
+        run.collapse_to(120, &go).unwrap();
+        run.polish();
+        let (p, t) = run.refine(120, &go).unwrap();
+        let mut before = State::new(&p, &t, &index, margin, reach);
+        let (p2, t2) = reshaped(p.clone(), t.clone(), &index, (margin, reach));
+        let mut after = State::new(&p2, &t2, &index, margin, reach);
+        assert_eq!(p2.len(), 120);
+        assert!(after.volume() <= before.volume());
+        assert!(after.farthest() <= before.farthest());
+        let (s0, s1) = (before.shape(), after.shape());
+        assert!(
+            s1.under_10_degrees <= s0.under_10_degrees,
+            "{s0:?} -> {s1:?}"
+        );
+        assert!(
+            s1.median_smallest_angle >= s0.median_smallest_angle,
+            "{s0:?} -> {s1:?}"
+        );
+        assert!((p2.clone(), t2.clone()) != (p, t), "no round kept");
+        assert_valid(&mesh, &p2, t2, margin);
     }
 }

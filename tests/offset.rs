@@ -125,8 +125,10 @@ fn an_offset_start_that_gets_stuck_falls_back_to_the_voxel_route() {
 /// voxel start's cages of 59dedfe fail every bound (Kitten 1.036 / 0.87 % / 4.9 % / 32.2,
 /// fandisk 1.028 / 0.80 % / 7.8 % / 30.8); the offset start's at a margin of 0.05 voxel failed
 /// five of the eight (session 11: Kitten 1.024 / 0.84 % / 1.1 % / 40.9, fandisk 1.018 /
-/// 0.31 % / 1.6 % / 33.5). Bounds: volume ratio, Hausdorff (of the diagonal), share under 10
-/// degrees, median smallest angle.
+/// 0.31 % / 1.6 % / 33.5). The reshaping after the refinement (session 17) took the fandisk
+/// from 0.6 % / 34.5 to 0.4 % / 35.4, and its shape bounds from 1 % / 34 to 0.5 % / 35.
+/// Bounds: volume ratio, Hausdorff (of the diagonal), share under 10 degrees, median smallest
+/// angle.
 #[test]
 fn cages_of_2000_faces_from_the_offset_are_tight_and_well_shaped() {
     let Some(dir) = common::shared_meshes() else {
@@ -134,7 +136,7 @@ fn cages_of_2000_faces_from_the_offset_are_tight_and_well_shaped() {
     };
     for (file, volume, hausdorff, under_10, median) in [
         ("Kitten.off", 1.015, 0.0076, 0.015, 40.0),
-        ("fandisk.obj", 1.019, 0.0038, 0.01, 34.0),
+        ("fandisk.obj", 1.019, 0.0038, 0.005, 35.0),
     ] {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).expect(file);
         let c = cage(&mesh, &CageOptions::default().with_target_vertices(1000)).unwrap();

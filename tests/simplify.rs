@@ -149,13 +149,15 @@ fn cages_of_500_faces_are_tight() {
 /// every share bound and three of the median bounds failed. Nested Cages at 500 faces: 0.6,
 /// 32.1, 0.8 and 1.8 %; 33.9, 16.1, 37.2 and 32.3 degrees. The offset start (session 12) gave
 /// the elephant 1.6 % / 30.3 degrees against the voxel start's 2.2 % / 31.6: its bound on the
-/// median went from 30.5 to 30.0, and on the share from 3 to 2 %.
+/// median went from 30.5 to 30.0, and on the share from 3 to 2 %. The reshaping after the
+/// refinement (session 17) took the Kitten from 1.6 % / 36.5 to 1.0 % / 37.1: its bounds went
+/// from 2 % / 35 to 1.2 % / 36.8.
 #[test]
 fn cages_of_500_faces_are_well_shaped() {
     for (file, under_10, median) in [
         ("torus.STL", 0.006, 35.0),
         ("fandisk.obj", 0.25, 20.0),
-        ("Kitten.off", 0.02, 35.0),
+        ("Kitten.off", 0.012, 36.8),
         ("elephant.obj", 0.02, 30.0),
         ("horse.ply", 0.13, 26.5),
     ] {
