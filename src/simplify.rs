@@ -339,7 +339,7 @@ pub(crate) fn simplify_within(
 /// point from the mesh (over the lattice [`State::farthest_face`] measures, and the vertices)
 /// and its share of triangles under 10 degrees no larger, and its median smallest angle no
 /// smaller: shape flips between faces up to [`RESHAPE_FLAT`] degrees apart first,
-/// the polish's [`SHAPE_FLAT`] when that round is not kept. The refinement's splits and
+/// the polish's [`SHAPE_FLAT`] when that round is not kept (and from then on). The refinement's splits and
 /// collapses leave slivers behind, and the polish's flips, held to nearly coplanar faces while
 /// the volume still falls, leave needles on curved parts.
 fn reshaped(
@@ -351,8 +351,12 @@ fn reshaped(
     let mut kept = (positions, triangles);
     let measure = |st: &mut State| (st.volume(), st.farthest(), st.shape());
     let mut at = measure(&mut State::new(&kept.0, &kept.1, index, margin, reach));
+    // A flatness whose round was not kept is not tried again: the next round starts from
+    // about the same cage.
+    let mut flats = vec![RESHAPE_FLAT, SHAPE_FLAT];
     for _ in 0..RESHAPE_ROUNDS {
-        let round = [RESHAPE_FLAT, SHAPE_FLAT].into_iter().find_map(|flat| {
+        let mut refused = Vec::new();
+        let round = flats.iter().find_map(|&flat| {
             let mut st = State::new(&kept.0, &kept.1, index, margin, reach);
             st.keep_shape = true;
             st.shape_flat = flat;
@@ -362,8 +366,13 @@ fn reshaped(
                 && now.1 <= at.1
                 && now.2.under_10_degrees <= at.2.under_10_degrees
                 && now.2.median_smallest_angle >= at.2.median_smallest_angle;
-            (moved > 0 && no_worse).then(|| (st.compact(), now))
+            if !(moved > 0 && no_worse) {
+                refused.push(flat);
+                return None;
+            }
+            Some((st.compact(), now))
         });
+        flats.retain(|f| !refused.contains(f));
         let Some((cage, now)) = round else {
             break;
         };
