@@ -338,10 +338,10 @@ pub(crate) fn simplify_within(
 /// shape flips and tightening, each kept only when it leaves the cage's volume, its farthest
 /// point from the mesh (over the lattice [`State::farthest_face`] measures, and the vertices)
 /// and its share of triangles under 10 degrees no larger, and its median smallest angle no
-/// smaller: shape flips between faces up to [`RESHAPE_FLAT`] degrees apart first,
-/// the polish's [`SHAPE_FLAT`] when that round is not kept (and from then on). The refinement's splits and
-/// collapses leave slivers behind, and the polish's flips, held to nearly coplanar faces while
-/// the volume still falls, leave needles on curved parts.
+/// smaller: shape flips between faces up to [`RESHAPE_FLAT`] degrees apart first, the
+/// polish's [`SHAPE_FLAT`] when that round is not kept (and from then on). The refinement's
+/// splits and collapses leave slivers behind, and the polish's flips, held to nearly coplanar
+/// faces while the volume still falls, leave needles on curved parts.
 fn reshaped(
     positions: Vec<DVec3>,
     triangles: Vec<[u32; 3]>,
@@ -349,15 +349,16 @@ fn reshaped(
     (margin, reach): (f64, f64),
 ) -> (Vec<DVec3>, Vec<[u32; 3]>) {
     let mut kept = (positions, triangles);
+    let state = |(p, t): &(Vec<DVec3>, Vec<[u32; 3]>)| State::new(p, t, index, margin, reach);
     let measure = |st: &mut State| (st.volume(), st.farthest(), st.shape());
-    let mut at = measure(&mut State::new(&kept.0, &kept.1, index, margin, reach));
+    let mut at = measure(&mut state(&kept));
     // A flatness whose round was not kept is not tried again: the next round starts from
     // about the same cage.
     let mut flats = vec![RESHAPE_FLAT, SHAPE_FLAT];
     for _ in 0..RESHAPE_ROUNDS {
         let mut refused = Vec::new();
         let round = flats.iter().find_map(|&flat| {
-            let mut st = State::new(&kept.0, &kept.1, index, margin, reach);
+            let mut st = state(&kept);
             st.keep_shape = true;
             st.shape_flat = flat;
             let moved = st.relax() + st.tighten(1);
@@ -1763,8 +1764,8 @@ mod tests {
     }
 
     /// The reshaping after the refinement, on the torus's 120-vertex cage: the count, the
-    /// validity, the volume, the farthest point and both shape figures are no worse, and at
-    /// least one round is kept (its smallest triangles get wider).
+    /// validity, the volume, the farthest point and both shape figures are no worse, and some
+    /// shape figure is better (a round was kept, and it widened triangles).
     #[test]
     fn reshaping_leaves_the_cage_no_worse_and_better_shaped() {
         let mesh = torus(64, 24);
@@ -1777,7 +1778,7 @@ mod tests {
         run.polish();
         let (p, t) = run.refine(120, &go).unwrap();
         let mut before = State::new(&p, &t, &index, margin, reach);
-        let (p2, t2) = reshaped(p.clone(), t.clone(), &index, (margin, reach));
+        let (p2, t2) = reshaped(p, t, &index, (margin, reach));
         let mut after = State::new(&p2, &t2, &index, margin, reach);
         assert_eq!(p2.len(), 120);
         assert!(after.volume() <= before.volume());
@@ -1791,7 +1792,12 @@ mod tests {
             s1.median_smallest_angle >= s0.median_smallest_angle,
             "{s0:?} -> {s1:?}"
         );
-        assert!((p2.clone(), t2.clone()) != (p, t), "no round kept");
+        assert!(
+            s1.under_10_degrees < s0.under_10_degrees
+                || s1.median_smallest_angle > s0.median_smallest_angle
+                || s1.smallest_angle > s0.smallest_angle,
+            "no shape figure better: {s0:?} -> {s1:?}"
+        );
         assert_valid(&mesh, &p2, t2, margin);
     }
 }
