@@ -701,11 +701,6 @@ struct Piece {
 }
 
 impl Piece {
-    /// An upper bound of the distance to the mesh over the piece: the distance to one mesh face
-    /// is convex, so over the piece it is largest at a corner, and the mesh is no farther than
-    /// any one face (each corner's nearest is tried); and the distance is 1-Lipschitz, so no
-    /// point is farther than its nearest corner's distance plus the longest edge over sqrt 3
-    /// (no point of a triangle is farther than that from all three corners).
     /// The piece split in four at its edges' midpoints, measured by `measure` (a point's
     /// distance and nearest mesh face, the search started at the face given).
     fn split(&self, measure: &(impl Fn(DVec3, Option<u32>) -> (f64, u32) + Sync)) -> [Piece; 4] {
@@ -727,6 +722,11 @@ impl Piece {
         })
     }
 
+    /// An upper bound of the distance to the mesh over the piece: the distance to one mesh face
+    /// is convex, so over the piece it is largest at a corner, and the mesh is no farther than
+    /// any one face (each corner's nearest is tried); and the distance is 1-Lipschitz, so no
+    /// point is farther than its nearest corner's distance plus the longest edge over sqrt 3
+    /// (no point of a triangle is farther than that from all three corners).
     fn upper(&self, index: &MeshIndex) -> f64 {
         let c = &self.corners;
         let convex = self
@@ -754,7 +754,7 @@ impl Piece {
 /// (or `abs`, absolute, when larger). A branch and bound over the faces, split in four where
 /// the upper bound of [`Piece::upper`] is still above the bracket, farthest first; `None` for
 /// the upper bound when `max_splits` splits did not close the bracket.
-fn hausdorff_bounds(
+pub(crate) fn hausdorff_bounds(
     ctris: &[Tri],
     index: &MeshIndex,
     rel: f64,

@@ -205,3 +205,31 @@ fn hinted_and_bounded_distances_agree_with_brute_force() {
     assert_eq!(got, expected);
     assert_eq!(corners.bvh.len(), got.len());
 }
+
+/// The checker's bracket of the Hausdorff distance when its cap of splits stops it: no upper
+/// bound (`None`, never a bound that does not hold), and the farthest point measured so far as
+/// the lower one, which a search allowed to close the bracket only raises. Around a torus the
+/// distance over a box close around it peaks inside a face (below the hole), not at a corner,
+/// so a handful of splits cannot close it.
+#[test]
+fn the_hausdorff_bracket_gives_no_upper_bound_when_its_splits_run_out() {
+    use cagegen::check::hausdorff_bounds;
+    let mesh = torus(1.0, 0.3, 48, 24);
+    let cage = cuboid([-1.32, -1.4, -0.5], [1.4, 1.35, 0.45]);
+    let index = MeshIndex::new(&mesh);
+    let tris: Vec<_> = (0..cage.triangles.len()).map(|t| cage.tri(t)).collect();
+    let corners = cage
+        .positions
+        .iter()
+        .map(|&p| index.closest_point(DVec3::from(p)).unwrap().1)
+        .fold(0.0, f64::max);
+    let (lo0, up0) = hausdorff_bounds(&tris, &index, 0.01, 0.0, 0);
+    assert_eq!(up0, None);
+    assert_eq!(lo0, corners, "no split: the farthest corner");
+    let (lo, up) = hausdorff_bounds(&tris, &index, 0.01, 0.0, 8);
+    assert_eq!(up, None, "8 splits closed the bracket at {lo}");
+    let (lo_all, up_all) = hausdorff_bounds(&tris, &index, 0.01, 0.0, 500_000);
+    let up_all = up_all.expect("closed within the cap");
+    assert!(lo0 <= lo && lo <= lo_all && lo_all <= up_all && up_all <= 1.01 * lo_all);
+    assert!(lo_all > corners, "the farthest point is inside a face");
+}
