@@ -184,6 +184,8 @@ fn target_child(mesh_path: &Path, target: usize, subdivide_levels: usize, runs: 
         .with_homeomorphic(true)
         .with_target_vertices(target);
     let (mut total, mut simplify, mut cpu) = (Vec::new(), Vec::new(), Vec::new());
+    // The simplification's phases: collapse, polish, refine, reshape.
+    let mut phases: [Vec<f64>; 4] = Default::default();
     let mut last = None;
     for _ in 0..runs {
         let (t, c0) = (Instant::now(), cpu_seconds());
@@ -191,8 +193,18 @@ fn target_child(mesh_path: &Path, target: usize, subdivide_levels: usize, runs: 
         total.push(t.elapsed().as_secs_f64());
         cpu.push(cpu_seconds() - c0);
         simplify.push(c.report.seconds.simplify);
+        if let Some(s) = c.report.simplification.as_ref() {
+            let p = s.stats.seconds;
+            for (v, x) in phases
+                .iter_mut()
+                .zip([p.collapse, p.polish, p.refine, p.reshape])
+            {
+                v.push(x);
+            }
+        }
         last = Some(c.report);
     }
+    let phases = phases.map(|v| if v.is_empty() { f64::NAN } else { median(v) });
     let r = last.unwrap();
     let t = r.check.tightness;
     let start = match r.simplification.as_ref().and_then(|s| s.offset) {
@@ -200,7 +212,7 @@ fn target_child(mesh_path: &Path, target: usize, subdivide_levels: usize, runs: 
         None => "voxels",
     };
     println!(
-        "TARGET mesh={} subdivide={subdivide_levels} triangles={} target={target} start={start} cage_vertices={} valid={} volume_ratio={:.4} hausdorff={:.4} median_seconds={:.2} median_simplify={:.2} median_cpu_seconds={:.2} peak_mb={:.0}",
+        "TARGET mesh={} subdivide={subdivide_levels} triangles={} target={target} start={start} cage_vertices={} valid={} volume_ratio={:.4} hausdorff={:.4} median_seconds={:.2} median_simplify={:.2} (collapse={:.2} polish={:.2} refine={:.2} reshape={:.2}) median_cpu_seconds={:.2} peak_mb={:.0}",
         mesh_path.file_name().unwrap().to_string_lossy(),
         mesh.triangles.len(),
         r.cage_vertices,
@@ -209,6 +221,10 @@ fn target_child(mesh_path: &Path, target: usize, subdivide_levels: usize, runs: 
         t.hausdorff,
         median(total),
         median(simplify),
+        phases[0],
+        phases[1],
+        phases[2],
+        phases[3],
         median(cpu),
         peak_memory_mb()
     );

@@ -169,7 +169,7 @@ pub mod stages {
     pub use crate::extract::{extract, split_quads, QuadSurface};
     pub use crate::frame::{frame, Frame, FrameKind};
     pub use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
-    pub use crate::simplify::{simplify, SimplifyError, SimplifyStats};
+    pub use crate::simplify::{simplify, SimplifyError, SimplifySeconds, SimplifyStats};
     pub use crate::smooth::{smooth, SmoothOptions, SmoothStats};
     pub use crate::voxel::{
         mark_features, resolution_from_sparse_factor, voxelize, Field, Grid, Slab, Voxel,

@@ -41,15 +41,16 @@
 //! tightening, each kept only if the volume, the farthest distance and the triangle shapes
 //! are all no worse (`reshaped`).
 
-use crate::check::TriangleShape;
 use crate::geom::bvh::Aabb;
 use crate::geom::predicates::{closest_point_triangle, smallest_angle, tri_aabb, Tri};
+use crate::geom::shape::TriangleShape;
 use crate::guard::{Collapse, Flip, GuardedCage, Refusal, Tolerances};
 use crate::mesh::MeshIndex;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
+use std::time::Instant;
 
 /// What the simplification did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
@@ -63,6 +64,23 @@ pub struct SimplifyStats {
     pub vertices: usize,
     /// Vertex moves toward the mesh done by the tightening at the targets.
     pub moves: usize,
+    /// Where the time went, summed over the targets.
+    pub seconds: SimplifySeconds,
+}
+
+/// Wall seconds of the simplification's phases (see the module documentation), summed over
+/// the targets: what the pipeline bench and the report show as where the time goes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[non_exhaustive]
+pub struct SimplifySeconds {
+    /// Collapsing, cheapest edge first, down to each target.
+    pub collapse: f64,
+    /// The polish at each target: tightening, relaxation, the joint descent, shape rounds.
+    pub polish: f64,
+    /// The refinement toward the farthest points, at the target's count.
+    pub refine: f64,
+    /// The reshaping rounds after the refinement.
+    pub reshape: f64,
 }
 
 /// Errors of the simplification.
@@ -321,13 +339,22 @@ pub(crate) fn simplify_within(
     let mut targets: Vec<usize> = targets.to_vec();
     targets.sort_unstable_by(|a, b| b.cmp(a));
     for &target in &targets {
+        let clock = Instant::now();
         run.collapse_to(target, keep_going)?;
         if !keep_going(run.st.alive()) {
             return Err(SimplifyError::Cancelled);
         }
+        let collapsed = Instant::now();
         run.polish();
+        let polished = Instant::now();
         let (p, t) = run.refine(target, keep_going)?;
+        let refined = Instant::now();
         let (p, t) = reshaped(p, t, index, (margin, reach));
+        let seconds = &mut run.stats.seconds;
+        seconds.collapse += (collapsed - clock).as_secs_f64();
+        seconds.polish += (polished - collapsed).as_secs_f64();
+        seconds.refine += (refined - polished).as_secs_f64();
+        seconds.reshape += refined.elapsed().as_secs_f64();
         at_target(target, p, t);
     }
     run.stats.vertices = run.st.alive();

@@ -41,6 +41,14 @@ fn a_large_target_on_a_closed_mesh_starts_from_its_offset_and_is_tighter() {
     assert_eq!(c.report.offset_start, OffsetStart::Used { distance: d });
     let s = c.report.simplification.as_ref().unwrap();
     assert_eq!(s.start_vertices, torus.positions.len());
+    // Where the simplification's time went: every phase ran, and together they fit in it.
+    let p = s.stats.seconds;
+    let phases = [p.collapse, p.polish, p.refine, p.reshape];
+    assert!(phases.iter().all(|&x| x > 0.0), "{p:?}");
+    assert!(
+        phases.iter().sum::<f64>() <= c.report.seconds.simplify,
+        "{p:?}"
+    );
     assert!(
         c.report.resolutions_tried.is_empty(),
         "no voxel grid was made"
