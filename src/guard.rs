@@ -158,6 +158,31 @@ pub(crate) struct GuardedCage<'a> {
     witness: Vec<AtomicU32>,
 }
 
+impl Clone for GuardedCage<'_> {
+    fn clone(&self) -> Self {
+        GuardedCage {
+            pos: self.pos.clone(),
+            tris: self.tris.clone(),
+            face_alive: self.face_alive.clone(),
+            vertex_faces: self.vertex_faces.clone(),
+            vertex_alive: self.vertex_alive.clone(),
+            alive: self.alive,
+            index: self.index,
+            tol: self.tol,
+            boxes: self.boxes.clone(),
+            bvh: self.bvh.clone(),
+            slots: self.slots.clone(),
+            clearance: self.clearance.clone(),
+            free_faces: self.free_faces.clone(),
+            witness: self
+                .witness
+                .iter()
+                .map(|w| AtomicU32::new(w.load(Relaxed)))
+                .collect(),
+        }
+    }
+}
+
 impl<'a> GuardedCage<'a> {
     /// The cage (`positions`, `triangles`), which must be valid, with its incidence, face
     /// hierarchy and clearance bounds.
@@ -944,6 +969,37 @@ mod tests {
             .map(|t| p[t[0] as usize].dot(p[t[1] as usize].cross(p[t[2] as usize])))
             .sum::<f64>()
             / 6.0
+    }
+
+    /// A copy is a cage of its own: its edits leave the original's positions, hierarchy and
+    /// judgements as they were (the reshaping tries each round on a copy and drops it).
+    #[test]
+    fn a_copy_edits_apart_from_its_original() {
+        // The mesh low in the cage, as in the test below: the top vertex's faces sweep none of it.
+        let (mp, mt) = octahedron(1.0);
+        let mp: Vec<DVec3> = mp.iter().map(|p| *p - DVec3::Z * 1.5).collect();
+        let mesh = TriMesh::new(mp.iter().map(|p| p.to_array()).collect(), mt);
+        let index = MeshIndex::new(&mesh);
+        let (cp, ct) = octahedron(3.0);
+        let tol = Tolerances::new(0.1, 1.0);
+        let cage = GuardedCage::new(&cp, &ct, &index, tol);
+        let mut copy = cage.clone();
+        assert!(copy.try_move(4, DVec3::Z * 3.5).is_ok());
+        assert!(copy.try_move(4, DVec3::Z * 1.0).is_ok());
+        assert!(volume(&copy) < volume(&cage));
+        assert_eq!(cage.compact(), (cp.clone(), ct.clone()));
+        // The original judges every move as a cage built afresh does.
+        let fresh = GuardedCage::new(&cp, &ct, &index, tol);
+        let judged: Vec<Result<(), Refusal>> = [3.5, 2.0, 1.0, 0.3, -0.45, -2.0]
+            .map(|z| cage.clone_move(4, DVec3::Z * z))
+            .to_vec();
+        let afresh = [3.5, 2.0, 1.0, 0.3, -0.45, -2.0].map(|z| fresh.clone_move(4, DVec3::Z * z));
+        assert_eq!(judged, afresh);
+        assert!(
+            judged[0].is_ok() && judged[4].is_err() && judged[5].is_err(),
+            "{judged:?}"
+        );
+        assert_ne!(copy.positions()[4], cage.positions()[4]);
     }
 
     /// Each edit is judged by the exact tests and refused with its reason: a move through the

@@ -203,6 +203,7 @@ const RESHAPE_ROUNDS: usize = 2;
 const SHAPE_GAIN: f64 = 1.0;
 
 /// A refused collapse, and what could make it pass.
+#[derive(Clone)]
 struct Refused {
     /// The versions of the edge's ends when it was refused: the refusal is not trusted once
     /// either changes, unless [`Refused::deciders`] vouch for it.
@@ -263,6 +264,7 @@ impl Quadric {
 }
 
 /// The cage being simplified: the guarded cage, and what the policies keep beside it.
+#[derive(Clone)]
 struct State<'a> {
     cage: GuardedCage<'a>,
     version: Vec<u32>,
@@ -375,17 +377,17 @@ fn reshaped(
     index: &MeshIndex,
     (margin, reach): (f64, f64),
 ) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-    let mut kept = (positions, triangles);
-    let state = |(p, t): &(Vec<DVec3>, Vec<[u32; 3]>)| State::new(p, t, index, margin, reach);
+    let mut kept = State::new(&positions, &triangles, index, margin, reach);
     let measure = |st: &mut State| (st.volume(), st.farthest(), st.shape());
-    let mut at = measure(&mut state(&kept));
+    let mut at = measure(&mut kept);
     // A flatness whose round was not kept is not tried again: the next round starts from
     // about the same cage.
     let mut flats = vec![RESHAPE_FLAT, SHAPE_FLAT];
     for _ in 0..RESHAPE_ROUNDS {
         let mut refused = Vec::new();
         let round = flats.iter().find_map(|&flat| {
-            let mut st = state(&kept);
+            // Each round tries on a copy: the edits of one not kept are dropped with it.
+            let mut st = kept.clone();
             st.keep_shape = true;
             st.shape_flat = flat;
             let moved = st.relax() + st.tighten(1);
@@ -398,16 +400,16 @@ fn reshaped(
                 refused.push(flat);
                 return None;
             }
-            Some((st.compact(), now))
+            Some((st, now))
         });
         flats.retain(|f| !refused.contains(f));
-        let Some((cage, now)) = round else {
+        let Some((st, now)) = round else {
             break;
         };
-        kept = cage;
+        kept = st;
         at = now;
     }
-    kept
+    kept.compact()
 }
 
 /// The cage being simplified, with its queue of candidate edges.
