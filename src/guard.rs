@@ -963,6 +963,18 @@ mod tests {
         }
     }
 
+    /// The octahedron of radius 1 centred 1.5 below the origin: low in the cage of
+    /// `octahedron(3.0)`, whose top vertex's faces stand clear of it.
+    fn low_mesh() -> TriMesh {
+        let (mp, mt) = octahedron(1.0);
+        TriMesh::new(
+            mp.iter()
+                .map(|p| (*p - DVec3::Z * 1.5).to_array())
+                .collect(),
+            mt,
+        )
+    }
+
     fn volume(cage: &GuardedCage) -> f64 {
         let (p, t) = cage.compact();
         t.iter()
@@ -975,10 +987,8 @@ mod tests {
     /// judgements as they were (the reshaping tries each round on a copy and drops it).
     #[test]
     fn a_copy_edits_apart_from_its_original() {
-        // The mesh low in the cage, as in the test below: the top vertex's faces sweep none of it.
-        let (mp, mt) = octahedron(1.0);
-        let mp: Vec<DVec3> = mp.iter().map(|p| *p - DVec3::Z * 1.5).collect();
-        let mesh = TriMesh::new(mp.iter().map(|p| p.to_array()).collect(), mt);
+        // The top vertex's faces sweep none of the mesh.
+        let mesh = low_mesh();
         let index = MeshIndex::new(&mesh);
         let (cp, ct) = octahedron(3.0);
         let tol = Tolerances::new(0.1, 1.0);
@@ -1009,9 +1019,7 @@ mod tests {
     #[test]
     fn edits_are_judged_and_refusals_say_why() {
         // The mesh sits low in the cage, 0.29 from its lower faces.
-        let (mp, mt) = octahedron(1.0);
-        let mp: Vec<DVec3> = mp.iter().map(|p| *p - DVec3::Z * 1.5).collect();
-        let mesh = TriMesh::new(mp.iter().map(|p| p.to_array()).collect(), mt);
+        let mesh = low_mesh();
         let index = MeshIndex::new(&mesh);
         let (cp, ct) = octahedron(3.0);
         let margin = 0.1;
