@@ -16,7 +16,7 @@ use crate::mesh::MeshIndex;
 use crate::mesh::{facts, MeshFacts, NormalWeights, TriMesh};
 use crate::offset::{offset_cage, OffsetPlan};
 use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
-use crate::simplify::{simplify_within, SimplifyError, SimplifyStats, FIRST_REACH};
+use crate::simplify::{simplify_within, SimplifyError, SimplifyStats, Within, FIRST_REACH};
 use crate::smooth::{smooth, SmoothOptions, SmoothStats};
 use crate::tunnels::{locate_closed_tunnels, refinement_sites, LocatedTunnel};
 use crate::voxel::{mark_features, resolution_from_sparse_factor, Grid, Slab, VoxelCounts};
@@ -1682,7 +1682,14 @@ impl<'a> Run<'a> {
             &at.positions,
             &at.triangles,
             &self.index,
-            (margin, reach),
+            Within {
+                margin,
+                reach,
+                mesh_volume: self
+                    .input
+                    .watertight
+                    .then(|| self.mesh.signed_volume().abs()),
+            },
             targets,
             &keep_going,
             |t, p, f| snapshots.push((t, p, f)),

@@ -36,7 +36,9 @@
 //! what the Hausdorff distance measures, so last come rounds that split an edge
 //! of the face farthest from the mesh, pull the new vertex in, and collapse the cheapest edge
 //! elsewhere with the reach set to the farthest distance so far (so no collapse puts a point
-//! farther out); the cage of the smallest farthest distance is kept. Last, up to two rounds
+//! farther out). Of the cages it passes through, the one kept has the least product of its
+//! farthest distance and its volume above the mesh's, each relative to the first cage's
+//! (`refinement_score`); the least farthest distance when the mesh's volume is not known. Last, up to two rounds
 //! of relaxation, flips that widen triangles (between faces up to 60 degrees apart) and
 //! tightening, each kept only if the volume, the farthest distance and the triangle shapes
 //! are all no worse (`reshaped`).
@@ -301,7 +303,10 @@ struct State<'a> {
 /// decreasing order), calling `at_target(target, positions, triangles)` with a compact copy of
 /// the valid cage each time one is reached. `margin` is the smallest gap to keep (absolute).
 /// `keep_going(vertices)` is asked every few dozen collapses and between the steps at a target;
-/// when it answers false the simplification ends with [`SimplifyError::Cancelled`].
+/// when it answers false the simplification ends with [`SimplifyError::Cancelled`]. The index
+/// does not tell whether the mesh is closed, so the refinement here keeps the cage of the least
+/// farthest distance; the pipeline, which knows, weighs it against the volume (see the module
+/// documentation).
 pub fn simplify(
     positions: &[DVec3],
     triangles: &[[u32; 3]],
@@ -311,33 +316,49 @@ pub fn simplify(
     keep_going: &(dyn Fn(usize) -> bool + Sync),
     at_target: impl FnMut(usize, Vec<DVec3>, Vec<[u32; 3]>),
 ) -> Result<SimplifyStats, SimplifyError> {
-    let reach = FIRST_REACH * margin;
+    let within = Within {
+        margin,
+        reach: FIRST_REACH * margin,
+        mesh_volume: None,
+    };
     simplify_within(
-        positions,
-        triangles,
-        index,
-        (margin, reach),
-        targets,
-        keep_going,
-        at_target,
+        positions, triangles, index, within, targets, keep_going, at_target,
     )
+}
+
+/// What [`simplify_within`] holds the cage to, and knows of the mesh beside its index.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Within {
+    /// The smallest gap to keep (absolute).
+    pub(crate) margin: f64,
+    /// How far from the mesh the collapses may first leave a face (absolute).
+    pub(crate) reach: f64,
+    /// The mesh's volume when it is closed, which the refinement weighs the farthest distance
+    /// against.
+    pub(crate) mesh_volume: Option<f64>,
 }
 
 /// [`simplify`] with the first reach given, absolute, beside the margin: `FIRST_REACH` times
 /// the margin suits a cage whose faces stand about a voxel from the mesh, but a cage from a
 /// locally refined grid keeps the margin of its finest cells while most of it stands about a
 /// coarse cell off (a block refined from 5.4 to 0.39: 1.1 million refused collapses while the
-/// reach grew 130 times by [`REACH_GROWTH`]).
+/// reach grew 130 times by [`REACH_GROWTH`]), and the mesh's volume when it is known.
 pub(crate) fn simplify_within(
     positions: &[DVec3],
     triangles: &[[u32; 3]],
     index: &MeshIndex,
-    (margin, reach): (f64, f64),
+    within: Within,
     targets: &[usize],
     keep_going: &(dyn Fn(usize) -> bool + Sync),
     mut at_target: impl FnMut(usize, Vec<DVec3>, Vec<[u32; 3]>),
 ) -> Result<SimplifyStats, SimplifyError> {
+    let Within {
+        margin,
+        reach,
+        mesh_volume,
+    } = within;
     let mut run = Collapses::new(State::new(positions, triangles, index, margin, reach));
+    run.mesh_volume = mesh_volume.filter(|&v| v > 0.0);
     let mut targets: Vec<usize> = targets.to_vec();
     targets.sort_unstable_by(|a, b| b.cmp(a));
     for &target in &targets {
@@ -412,6 +433,23 @@ fn reshaped(
     kept.compact()
 }
 
+/// How a cage the refinement passes through compares with the first, lower being better:
+/// `(farthest distance, volume)` of the cage `now` and of the `first`, each relative to the
+/// first's; with the mesh's volume, the product of the farthest distance's ratio and that of
+/// the volume between cage and mesh. The Hausdorff distance and the volume ratio are both
+/// tightness, and a round that brings the farthest point in by a few percent can cost more
+/// than that of the volume between them: on the igea at 250 vertices the least farthest
+/// distance (4.5 % in) came with 7 % more volume between, a volume ratio of 1.0431 against
+/// 1.0403 (Nested Cages 1.042). Without the mesh's volume (an open mesh), or when a cage
+/// does not stand above it, the farthest distance's ratio alone.
+fn refinement_score(now: (f64, f64), first: (f64, f64), mesh_volume: Option<f64>) -> f64 {
+    let far = now.0 / first.0;
+    match mesh_volume {
+        Some(m) if first.1 > m && now.1 > m => far * ((now.1 - m) / (first.1 - m)),
+        _ => far,
+    }
+}
+
 /// The cage being simplified, with its queue of candidate edges.
 struct Collapses<'a> {
     st: State<'a>,
@@ -425,6 +463,9 @@ struct Collapses<'a> {
     /// Whether an empty queue widens the reach (or allows outward positions) and goes on;
     /// off in the refinement, whose reach is a bound it must keep.
     may_widen: bool,
+    /// The mesh's volume, when it is closed: what the refinement's pick weighs the farthest
+    /// distance against ([`refinement_score`]).
+    mesh_volume: Option<f64>,
 }
 
 impl<'a> Collapses<'a> {
@@ -446,6 +487,7 @@ impl<'a> Collapses<'a> {
             progressed: true,
             unsticks: 0,
             may_widen: true,
+            mesh_volume: None,
         }
     }
 
@@ -577,14 +619,18 @@ impl<'a> Collapses<'a> {
     /// up to `target / REFINE_PER` rounds, each splitting an edge of the face farthest from
     /// the mesh, pulling the new vertex in, and collapsing the cheapest edge elsewhere. The
     /// farthest distance is what the cage-to-mesh Hausdorff distance measures, and the
-    /// collapse order never looks at it. Returns the cage of the smallest farthest distance
-    /// seen (the one before the rounds included).
+    /// collapse order never looks at it. The rounds go on while the farthest distance falls
+    /// (within [`REFINE_PATIENCE`]); they return, of the cages seen (the one before the rounds
+    /// included), the one of the least [`refinement_score`].
     fn refine(
         &mut self,
         target: usize,
         keep_going: &(dyn Fn(usize) -> bool + Sync),
     ) -> Result<(Vec<DVec3>, Vec<[u32; 3]>), SimplifyError> {
-        let mut best = (f64::INFINITY, (Vec::new(), Vec::new()));
+        // The least farthest distance so far, and the cage of the least score so far.
+        let mut least = f64::INFINITY;
+        let mut kept = (f64::INFINITY, (Vec::new(), Vec::new()));
+        let mut first = None;
         let mut since_best = 0;
         let reach = self.st.reach;
         // The polish moved every vertex since the refusals were recorded. From here on the
@@ -598,8 +644,13 @@ impl<'a> Collapses<'a> {
                 break;
             };
             let worst = far.1.max(dv);
-            if worst < best.0 {
-                best = (worst, self.st.compact());
+            let now = (worst, self.st.volume());
+            let score = refinement_score(now, *first.get_or_insert(now), self.mesh_volume);
+            if score < kept.0 {
+                kept = (score, self.st.compact());
+            }
+            if worst < least {
+                least = worst;
                 since_best = 0;
             } else {
                 since_best += 1;
@@ -607,9 +658,9 @@ impl<'a> Collapses<'a> {
                     break;
                 }
             }
-            // No collapse may leave a point farther than the best so far: at the reach, the
+            // No collapse may leave a point farther than the least so far: at the reach, the
             // collapses only trade where the farthest points are for nearer ones.
-            self.st.reach = best.0;
+            self.st.reach = least;
             if dv >= far.1 {
                 // The farthest point is a vertex: merge it into a neighbour, then split where
                 // the cage is farthest to keep the count.
@@ -639,10 +690,10 @@ impl<'a> Collapses<'a> {
             }
         }
         self.st.reach = reach;
-        if best.0.is_infinite() {
-            best.1 = self.st.compact();
+        if kept.0.is_infinite() {
+            kept.1 = self.st.compact();
         }
-        Ok(best.1)
+        Ok(kept.1)
     }
 
     /// Moves the vertices of the cage at a target to lower its volume.
@@ -1790,6 +1841,62 @@ mod tests {
             after.farthest()
         );
         assert_valid(&mesh, &p, t, margin);
+    }
+
+    /// The refinement's score: the farthest distance's ratio to the first cage's, times the
+    /// ratio of the volumes between cage and mesh when the mesh's volume is known and both
+    /// cages stand above it.
+    #[test]
+    fn the_refinement_weighs_the_farthest_point_against_the_volume_between() {
+        let first = (2.0, 11.0);
+        assert_eq!(refinement_score((1.5, 12.0), first, None), 0.75);
+        // 25 % nearer, 100 % more volume between: worse than the first.
+        assert_eq!(refinement_score((1.5, 12.0), first, Some(10.0)), 1.5);
+        assert_eq!(refinement_score((1.5, 10.5), first, Some(10.0)), 0.375);
+        assert_eq!(refinement_score(first, first, Some(10.0)), 1.0);
+        // A mesh volume the cages do not stand above says nothing.
+        assert_eq!(refinement_score((1.5, 12.0), first, Some(11.5)), 0.75);
+    }
+
+    /// On the torus's 60-vertex cage, the same rounds of refinement with and without the
+    /// mesh's volume: with it, the cage kept scores no worse than the first cage and than
+    /// the cage of the least farthest distance.
+    #[test]
+    fn with_the_mesh_volume_the_refinement_keeps_the_best_trade() {
+        let mesh = torus(64, 24);
+        let (pos, tris, margin) = voxel_cage(&mesh);
+        let index = MeshIndex::new(&mesh);
+        let volume = mesh.signed_volume().abs();
+        let go = |_: usize| true;
+        let refined = |mesh_volume| {
+            let st = State::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
+            let mut run = Collapses::new(st);
+            run.mesh_volume = mesh_volume;
+            run.collapse_to(60, &go).unwrap();
+            run.polish();
+            let mut first = State::new(
+                &run.st.compact().0,
+                &run.st.compact().1,
+                &index,
+                margin,
+                1.0,
+            );
+            let first = (first.farthest(), first.volume());
+            let (p, t) = run.refine(60, &go).unwrap();
+            let mut kept = State::new(&p, &t, &index, margin, 1.0);
+            (first, (kept.farthest(), kept.volume()), p.len())
+        };
+        let (first, by_volume, n) = refined(Some(volume));
+        let (first_again, by_distance, _) = refined(None);
+        assert_eq!(first, first_again);
+        assert_eq!(n, 60);
+        let score = |c| refinement_score(c, first, Some(volume));
+        assert!(score(by_volume) <= 1.0, "{by_volume:?} against {first:?}");
+        assert!(
+            score(by_volume) <= score(by_distance),
+            "{by_volume:?}, {by_distance:?}"
+        );
+        assert!(by_distance.0 <= first.0);
     }
 
     /// The reshaping after the refinement, on the torus's 120-vertex cage: the count, the

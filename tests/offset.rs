@@ -134,8 +134,10 @@ fn an_offset_start_that_gets_stuck_falls_back_to_the_voxel_route() {
 /// fandisk 1.028 / 0.80 % / 7.8 % / 30.8); the offset start's at a margin of 0.05 voxel failed
 /// five of the eight (session 11: Kitten 1.024 / 0.84 % / 1.1 % / 40.9, fandisk 1.018 /
 /// 0.31 % / 1.6 % / 33.5). The reshaping after the refinement (session 17) took the fandisk
-/// from 0.6 % / 34.5 to 0.4 % / 35.4, and its shape bounds from 1 % / 34 to 0.5 % / 35.
-/// Bounds: volume ratio, Hausdorff (of the diagonal), share under 10 degrees, median smallest
+/// from 0.6 % / 34.5 to 0.4 % / 35.4, and its shape bounds from 1 % / 34 to 0.5 % / 35. The
+/// refinement's pick weighed against the volume (session 18) took the Kitten from 1.0134 /
+/// 0.50 % / 0.8 % / 40.2 to 1.0129 / 0.48 % / 0.5 % / 40.6, and its shape bounds from 1.5 % /
+/// 40 to 0.6 % / 40.5. Bounds: volume ratio, Hausdorff (of the diagonal), share under 10 degrees, median smallest
 /// angle.
 #[test]
 fn cages_of_2000_faces_from_the_offset_are_tight_and_well_shaped() {
@@ -143,7 +145,7 @@ fn cages_of_2000_faces_from_the_offset_are_tight_and_well_shaped() {
         return;
     };
     for (file, volume, hausdorff, under_10, median) in [
-        ("Kitten.off", 1.015, 0.0076, 0.015, 40.0),
+        ("Kitten.off", 1.015, 0.0076, 0.006, 40.5),
         ("fandisk.obj", 1.019, 0.0038, 0.005, 35.0),
     ] {
         let mesh = cagegen::io::read_mesh(&dir.join(file)).expect(file);

@@ -118,7 +118,10 @@ fn at_250(file: &str) -> Option<&'static At250> {
 /// the lower of the issue's and session 9's measurements. The horse, which Nested Cages did not
 /// finish here, is held to its figures of session 9. From the voxel start (session 11: torus
 /// 1.037 / 0.97 %, fandisk 1.039 / 1.07 %, Kitten 1.064 / 1.60 %) three of the eight bounds
-/// failed; the offset start meets them all.
+/// failed; the offset start meets them all. The igea is held to Nested Cages' volume ratio in
+/// issue 15 (1.042; the issue gives no Hausdorff distance for it at 500 faces, so that bound
+/// is our own, 1.58 % in session 18): its cage of the least farthest distance was 1.0431 /
+/// 1.47 %, and the refinement's pick weighed against the volume gives 1.0403.
 #[test]
 fn cages_of_500_faces_are_tight() {
     for (file, volume_ratio, hausdorff) in [
@@ -127,6 +130,7 @@ fn cages_of_500_faces_are_tight() {
         ("Kitten.off", 1.057, 0.0163),
         ("elephant.obj", 1.109, 0.0255),
         ("horse.ply", 1.123, 0.018),
+        ("igea.obj", 1.042, 0.016),
     ] {
         let Some(m) = at_250(file) else {
             return;
