@@ -212,7 +212,7 @@ fn target_child(mesh_path: &Path, target: usize, subdivide_levels: usize, runs: 
         None => "voxels",
     };
     println!(
-        "TARGET mesh={} subdivide={subdivide_levels} triangles={} target={target} start={start} cage_vertices={} valid={} volume_ratio={:.4} hausdorff={:.4} median_seconds={:.2} median_simplify={:.2} (collapse={:.2} polish={:.2} refine={:.2} reshape={:.2}) median_cpu_seconds={:.2} peak_mb={:.0}",
+        "TARGET mesh={} subdivide={subdivide_levels} triangles={} target={target} start={start} cage_vertices={} valid={} volume_ratio={:.4} hausdorff={:.4} median_seconds={:.2} median_simplify={:.2} simplify_collapse={:.2} simplify_polish={:.2} simplify_refine={:.2} simplify_reshape={:.2} median_cpu_seconds={:.2} peak_mb={:.0}",
         mesh_path.file_name().unwrap().to_string_lossy(),
         mesh.triangles.len(),
         r.cage_vertices,

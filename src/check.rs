@@ -20,7 +20,7 @@ use crate::geom::bvh::{Aabb, Bvh};
 use crate::geom::predicates::{self, meeting_pairs};
 pub use crate::geom::shape::TriangleShape;
 use crate::geom::winding::WindingIndex;
-use crate::mesh::{facts, ComponentFacts, MeshFacts, MeshIndex, TriMesh};
+use crate::mesh::{enclosed_volume, facts, ComponentFacts, MeshFacts, MeshIndex, TriMesh};
 use glam::DVec3;
 use predicates::{
     is_degenerate, tri_aabb, tri_box_overlap, tri_tri_intersect, tri_tri_separated, Tri,
@@ -415,9 +415,8 @@ fn tightness(
     let mean = mean_distance(cage, ctris, index, samples);
     // Within a hundredth, or a billionth of the diagonal for a cage at the mesh.
     let (hausdorff, upper) = hausdorff_bounds(ctris, index, 0.01, 1e-9 * diag, HAUSDORFF_SPLITS);
-    let mesh_volume = mf.watertight.then(|| mesh.signed_volume().abs());
     Tightness {
-        volume_ratio: mesh_volume.filter(|&v| v > 0.0).map(|v| volume / v),
+        volume_ratio: enclosed_volume(mesh, mf).map(|v| volume / v),
         hull_volume_ratio: hull.map(|h| volume / h),
         hausdorff: hausdorff / diag,
         hausdorff_upper: upper.map(|u| u / diag),

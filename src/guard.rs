@@ -983,8 +983,10 @@ mod tests {
             / 6.0
     }
 
-    /// A copy is a cage of its own: its edits leave the original's positions, hierarchy and
-    /// judgements as they were (the reshaping tries each round on a copy and drops it).
+    /// A copy is a cage of its own: after edits on both, each judges moves as a cage built
+    /// afresh at its own positions does (its bounds, witnesses and hierarchy are its own and
+    /// current), and the original keeps its positions (the reshaping tries each round on a
+    /// copy and drops it).
     #[test]
     fn a_copy_edits_apart_from_its_original() {
         // The top vertex's faces sweep none of the mesh.
@@ -992,24 +994,29 @@ mod tests {
         let index = MeshIndex::new(&mesh);
         let (cp, ct) = octahedron(3.0);
         let tol = Tolerances::new(0.1, 1.0);
-        let cage = GuardedCage::new(&cp, &ct, &index, tol);
+        let mut cage = GuardedCage::new(&cp, &ct, &index, tol);
+        // Edited before the copy: the copy starts from bounds an edit left, not fresh ones.
+        assert!(cage.try_move(4, DVec3::Z * 3.5).is_ok());
         let mut copy = cage.clone();
-        assert!(copy.try_move(4, DVec3::Z * 3.5).is_ok());
         assert!(copy.try_move(4, DVec3::Z * 1.0).is_ok());
+        assert!(copy.try_move(4, DVec3::Z * 1.2).is_ok());
+        assert_eq!(cage.positions()[4], DVec3::Z * 3.5);
         assert!(volume(&copy) < volume(&cage));
-        assert_eq!(cage.compact(), (cp.clone(), ct.clone()));
-        // The original judges every move as a cage built afresh does.
-        let fresh = GuardedCage::new(&cp, &ct, &index, tol);
-        let judged: Vec<Result<(), Refusal>> = [3.5, 2.0, 1.0, 0.3, -0.45, -2.0]
-            .map(|z| cage.clone_move(4, DVec3::Z * z))
-            .to_vec();
-        let afresh = [3.5, 2.0, 1.0, 0.3, -0.45, -2.0].map(|z| fresh.clone_move(4, DVec3::Z * z));
-        assert_eq!(judged, afresh);
-        assert!(
-            judged[0].is_ok() && judged[4].is_err() && judged[5].is_err(),
-            "{judged:?}"
-        );
-        assert_ne!(copy.positions()[4], cage.positions()[4]);
+        let zs = [3.5, 2.0, 1.0, 0.3, -0.45, -2.0];
+        for (c, which) in [(&cage, "original"), (&copy, "copy")] {
+            let (p, t) = c.compact();
+            let fresh = GuardedCage::new(&p, &t, &index, tol);
+            let judged = zs.map(|z| c.clone_move(4, DVec3::Z * z));
+            assert_eq!(
+                judged,
+                zs.map(|z| fresh.clone_move(4, DVec3::Z * z)),
+                "{which}"
+            );
+            assert!(
+                judged[0].is_ok() && judged[5].is_err(),
+                "{which}: {judged:?}"
+            );
+        }
     }
 
     /// Each edit is judged by the exact tests and refused with its reason: a move through the

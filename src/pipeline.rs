@@ -13,7 +13,7 @@ use crate::genus::{
     Limit, Required, Shortfall, TunnelReport,
 };
 use crate::mesh::MeshIndex;
-use crate::mesh::{facts, MeshFacts, NormalWeights, TriMesh};
+use crate::mesh::{enclosed_volume, facts, MeshFacts, NormalWeights, TriMesh};
 use crate::offset::{offset_cage, OffsetPlan};
 use crate::repair::{attach_nonmanifold_edges, split_nonmanifold_vertices};
 use crate::simplify::{simplify_within, SimplifyError, SimplifyStats, Within, FIRST_REACH};
@@ -1685,10 +1685,7 @@ impl<'a> Run<'a> {
             Within {
                 margin,
                 reach,
-                mesh_volume: self
-                    .input
-                    .watertight
-                    .then(|| self.mesh.signed_volume().abs()),
+                mesh_volume: enclosed_volume(self.mesh, &self.input),
             },
             targets,
             &keep_going,

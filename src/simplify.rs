@@ -1,7 +1,8 @@
 //! Enclosure-preserving simplification to an exact vertex count (`docs/METHOD.md`, section 8).
 //!
 //! In: a valid cage (closed, outward, embedded, the margin away from the mesh, holding every part
-//! of it), the mesh's [`MeshIndex`] and a list of target vertex counts. Out: the cage simplified by
+//! of it), the mesh's [`MeshIndex`] and a list of target vertex counts (and, from the pipeline,
+//! the mesh's enclosed volume when it has one). Out: the cage simplified by
 //! edge collapses to each target in turn and tightened there, every intermediate cage valid.
 //! This module is policy only: which edit to try next. Whether an edit keeps the cage valid is
 //! decided by the guarded cage (`guard.rs`), which owns the connectivity, the cage hierarchy,
@@ -38,10 +39,10 @@
 //! elsewhere with the reach set to the farthest distance so far (so no collapse puts a point
 //! farther out). Of the cages it passes through, the one kept has the least product of its
 //! farthest distance and its volume above the mesh's, each relative to the first cage's
-//! (`refinement_score`); the least farthest distance when the mesh's volume is not known. Last, up to two rounds
-//! of relaxation, flips that widen triangles (between faces up to 60 degrees apart) and
-//! tightening, each kept only if the volume, the farthest distance and the triangle shapes
-//! are all no worse (`reshaped`).
+//! (`refinement_score`); the least farthest distance when the mesh's volume is not known.
+//! Last, up to two rounds of relaxation, flips that widen triangles (between faces up to 60
+//! degrees apart) and tightening, each kept only if the volume, the farthest distance and the
+//! triangle shapes are all no worse (`reshaped`).
 
 use crate::geom::bvh::Aabb;
 use crate::geom::predicates::{closest_point_triangle, smallest_angle, tri_aabb, Tri};
@@ -71,7 +72,9 @@ pub struct SimplifyStats {
 }
 
 /// Wall seconds of the simplification's phases (see the module documentation), summed over
-/// the targets: what the pipeline bench and the report show as where the time goes.
+/// the targets: what the pipeline bench and the report show as where the time goes. The setup
+/// before the first target (the guarded cage's hierarchy and clearance bounds, the queue) is
+/// in none of them.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 #[non_exhaustive]
 pub struct SimplifySeconds {
@@ -342,7 +345,8 @@ pub(crate) struct Within {
 /// the margin suits a cage whose faces stand about a voxel from the mesh, but a cage from a
 /// locally refined grid keeps the margin of its finest cells while most of it stands about a
 /// coarse cell off (a block refined from 5.4 to 0.39: 1.1 million refused collapses while the
-/// reach grew 130 times by [`REACH_GROWTH`]), and the mesh's volume when it is known.
+/// reach grew 130 times by [`REACH_GROWTH`]). The mesh's volume, when known, comes in
+/// [`Within`] too.
 pub(crate) fn simplify_within(
     positions: &[DVec3],
     triangles: &[[u32; 3]],
@@ -436,16 +440,23 @@ fn reshaped(
 /// How a cage the refinement passes through compares with the first, lower being better:
 /// `(farthest distance, volume)` of the cage `now` and of the `first`, each relative to the
 /// first's; with the mesh's volume, the product of the farthest distance's ratio and that of
-/// the volume between cage and mesh. The Hausdorff distance and the volume ratio are both
+/// the volume between cage and mesh (whichever way the cage `now` stands, when the first stands
+/// above the mesh's volume). The Hausdorff distance and the volume ratio are both
 /// tightness, and a round that brings the farthest point in by a few percent can cost more
 /// than that of the volume between them: on the igea at 250 vertices the least farthest
 /// distance (4.5 % in) came with 7 % more volume between, a volume ratio of 1.0431 against
-/// 1.0403 (Nested Cages 1.042). Without the mesh's volume (an open mesh), or when a cage
-/// does not stand above it, the farthest distance's ratio alone.
+/// 1.0403 (Nested Cages 1.042). Without the mesh's volume (an open mesh), or when the first
+/// cage does not stand above it, the farthest distance's ratio alone.
 fn refinement_score(now: (f64, f64), first: (f64, f64), mesh_volume: Option<f64>) -> f64 {
-    let far = now.0 / first.0;
+    // A first cage at the mesh (no margin) leaves the distances themselves to compare.
+    let far = if first.0 > 0.0 {
+        now.0 / first.0
+    } else {
+        now.0
+    };
     match mesh_volume {
-        Some(m) if first.1 > m && now.1 > m => far * ((now.1 - m) / (first.1 - m)),
+        // A cage below the mesh's volume (a mesh whose volume is wrong) has no volume between.
+        Some(m) if first.1 > m => far * ((now.1 - m).max(0.0) / (first.1 - m)),
         _ => far,
     }
 }
@@ -616,7 +627,7 @@ impl<'a> Collapses<'a> {
     }
 
     /// Moves vertices to where the cage is farthest from the mesh, keeping `target` vertices:
-    /// up to `target / REFINE_PER` rounds, each splitting an edge of the face farthest from
+    /// up to `target / REFINE_PER + 1` rounds, each splitting an edge of the face farthest from
     /// the mesh, pulling the new vertex in, and collapsing the cheapest edge elsewhere. The
     /// farthest distance is what the cage-to-mesh Hausdorff distance measures, and the
     /// collapse order never looks at it. The rounds go on while the farthest distance falls
@@ -631,7 +642,7 @@ impl<'a> Collapses<'a> {
         let mut least = f64::INFINITY;
         let mut kept = (f64::INFINITY, (Vec::new(), Vec::new()));
         let mut first = None;
-        let mut since_best = 0;
+        let mut since_least = 0;
         let reach = self.st.reach;
         // The polish moved every vertex since the refusals were recorded. From here on the
         // reach only shrinks, and every edit bumps the versions around what it moved, so a
@@ -651,10 +662,10 @@ impl<'a> Collapses<'a> {
             }
             if worst < least {
                 least = worst;
-                since_best = 0;
+                since_least = 0;
             } else {
-                since_best += 1;
-                if since_best > REFINE_PATIENCE {
+                since_least += 1;
+                if since_least > REFINE_PATIENCE {
                     break;
                 }
             }
@@ -1854,13 +1865,18 @@ mod tests {
         assert_eq!(refinement_score((1.5, 12.0), first, Some(10.0)), 1.5);
         assert_eq!(refinement_score((1.5, 10.5), first, Some(10.0)), 0.375);
         assert_eq!(refinement_score(first, first, Some(10.0)), 1.0);
-        // A mesh volume the cages do not stand above says nothing.
+        // A mesh volume the first cage does not stand above says nothing; a later cage below
+        // it has no volume between.
         assert_eq!(refinement_score((1.5, 12.0), first, Some(11.5)), 0.75);
+        assert_eq!(refinement_score((1.5, 9.5), first, Some(10.0)), 0.0);
+        // A first cage at the mesh leaves the distances themselves.
+        assert_eq!(refinement_score((0.5, 12.0), (0.0, 11.0), None), 0.5);
     }
 
-    /// On the torus's 60-vertex cage, the same rounds of refinement with and without the
-    /// mesh's volume: with it, the cage kept scores no worse than the first cage and than
-    /// the cage of the least farthest distance.
+    /// On the torus's 40-vertex cage, the same rounds of refinement with and without the
+    /// mesh's volume: without it the cage of the least farthest distance is kept; with it
+    /// another, a little farther out and less roomy, whose score is lower than that one's and
+    /// no higher than the first cage's.
     #[test]
     fn with_the_mesh_volume_the_refinement_keeps_the_best_trade() {
         let mesh = torus(64, 24);
@@ -1872,30 +1888,25 @@ mod tests {
             let st = State::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
             let mut run = Collapses::new(st);
             run.mesh_volume = mesh_volume;
-            run.collapse_to(60, &go).unwrap();
+            run.collapse_to(40, &go).unwrap();
             run.polish();
-            let mut first = State::new(
-                &run.st.compact().0,
-                &run.st.compact().1,
-                &index,
-                margin,
-                1.0,
-            );
+            let (p, t) = run.st.compact();
+            let mut first = State::new(&p, &t, &index, margin, 1.0);
             let first = (first.farthest(), first.volume());
-            let (p, t) = run.refine(60, &go).unwrap();
+            let (p, t) = run.refine(40, &go).unwrap();
             let mut kept = State::new(&p, &t, &index, margin, 1.0);
             (first, (kept.farthest(), kept.volume()), p.len())
         };
         let (first, by_volume, n) = refined(Some(volume));
         let (first_again, by_distance, _) = refined(None);
-        assert_eq!(first, first_again);
-        assert_eq!(n, 60);
+        assert_eq!((first, n), (first_again, 40));
         let score = |c| refinement_score(c, first, Some(volume));
         assert!(score(by_volume) <= 1.0, "{by_volume:?} against {first:?}");
         assert!(
-            score(by_volume) <= score(by_distance),
+            score(by_volume) < score(by_distance),
             "{by_volume:?}, {by_distance:?}"
         );
+        assert!(by_distance.0 < by_volume.0 && by_volume.1 < by_distance.1);
         assert!(by_distance.0 <= first.0);
     }
 

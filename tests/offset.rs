@@ -137,8 +137,8 @@ fn an_offset_start_that_gets_stuck_falls_back_to_the_voxel_route() {
 /// from 0.6 % / 34.5 to 0.4 % / 35.4, and its shape bounds from 1 % / 34 to 0.5 % / 35. The
 /// refinement's pick weighed against the volume (session 18) took the Kitten from 1.0134 /
 /// 0.50 % / 0.8 % / 40.2 to 1.0129 / 0.48 % / 0.5 % / 40.6, and its shape bounds from 1.5 % /
-/// 40 to 0.6 % / 40.5. Bounds: volume ratio, Hausdorff (of the diagonal), share under 10 degrees, median smallest
-/// angle.
+/// 40 to 0.6 % / 40.5. Bounds: volume ratio, Hausdorff (of the diagonal), share under 10
+/// degrees, median smallest angle.
 #[test]
 fn cages_of_2000_faces_from_the_offset_are_tight_and_well_shaped() {
     let Some(dir) = common::shared_meshes() else {

@@ -341,6 +341,15 @@ pub struct MeshFacts {
     pub per_component: Vec<ComponentFacts>,
 }
 
+/// The volume `mesh` encloses, from its [`facts`]: the absolute signed volume when it is
+/// closed and consistently oriented (an inward-wound mesh too), else `None` (also when zero).
+/// The checker's volume ratio and the simplification's refinement both divide by it.
+pub(crate) fn enclosed_volume(mesh: &TriMesh, facts: &MeshFacts) -> Option<f64> {
+    (facts.watertight && facts.oriented)
+        .then(|| mesh.signed_volume().abs())
+        .filter(|&v| v > 0.0)
+}
+
 /// Computes [`MeshFacts`] in time linear in the mesh size.
 pub fn facts(mesh: &TriMesh) -> MeshFacts {
     facts_and_components(mesh).0
