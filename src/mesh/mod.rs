@@ -590,6 +590,25 @@ pub(crate) mod tests {
         TriMesh::new(p, t)
     }
 
+    /// The enclosed volume: the closed octahedron's, also wound inward; none for one face
+    /// turned against the others (still watertight), nor for an open one.
+    #[test]
+    fn the_enclosed_volume_needs_a_closed_oriented_mesh() {
+        let m = octahedron();
+        let of = |m: &TriMesh| enclosed_volume(m, &facts(m));
+        assert!((of(&m).unwrap() - 4.0 / 3.0).abs() < 1e-12);
+        let mut inward = m.clone();
+        inward.triangles.iter_mut().for_each(|t| t.swap(1, 2));
+        assert!((of(&inward).unwrap() - 4.0 / 3.0).abs() < 1e-12);
+        let mut turned = m.clone();
+        turned.triangles[0].swap(1, 2);
+        assert!(facts(&turned).watertight);
+        assert_eq!(of(&turned), None);
+        let mut open = m.clone();
+        open.triangles.pop();
+        assert_eq!(of(&open), None);
+    }
+
     #[test]
     fn octahedron_facts() {
         let m = octahedron();
