@@ -356,13 +356,9 @@ pub(crate) fn simplify_within(
     keep_going: &(dyn Fn(usize) -> bool + Sync),
     mut at_target: impl FnMut(usize, Vec<DVec3>, Vec<[u32; 3]>),
 ) -> Result<SimplifyStats, SimplifyError> {
-    let Within {
-        margin,
-        reach,
-        mesh_volume,
-    } = within;
+    let Within { margin, reach, .. } = within;
     let mut run = Collapses::new(State::new(positions, triangles, index, margin, reach));
-    run.mesh_volume = mesh_volume.filter(|&v| v > 0.0);
+    run.mesh_volume = within.mesh_volume;
     let mut targets: Vec<usize> = targets.to_vec();
     targets.sort_unstable_by(|a, b| b.cmp(a));
     for &target in &targets {
@@ -376,7 +372,7 @@ pub(crate) fn simplify_within(
         let polished = Instant::now();
         let (p, t) = run.refine(target, keep_going)?;
         let refined = Instant::now();
-        let (p, t) = reshaped(p, t, index, (margin, reach));
+        let (p, t) = reshaped(p, t, index, within);
         let seconds = &mut run.stats.seconds;
         seconds.collapse += (collapsed - clock).as_secs_f64();
         seconds.polish += (polished - collapsed).as_secs_f64();
@@ -400,8 +396,9 @@ fn reshaped(
     positions: Vec<DVec3>,
     triangles: Vec<[u32; 3]>,
     index: &MeshIndex,
-    (margin, reach): (f64, f64),
+    within: Within,
 ) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    let Within { margin, reach, .. } = within;
     let mut kept = State::new(&positions, &triangles, index, margin, reach);
     let measure = |st: &mut State| (st.volume(), st.farthest(), st.shape());
     let mut at = measure(&mut kept);
@@ -1925,7 +1922,12 @@ mod tests {
         run.polish();
         let (p, t) = run.refine(120, &go).unwrap();
         let mut before = State::new(&p, &t, &index, margin, reach);
-        let (p2, t2) = reshaped(p, t, &index, (margin, reach));
+        let within = Within {
+            margin,
+            reach,
+            mesh_volume: None,
+        };
+        let (p2, t2) = reshaped(p, t, &index, within);
         let mut after = State::new(&p2, &t2, &index, margin, reach);
         assert_eq!(p2.len(), 120);
         assert!(after.volume() <= before.volume());
