@@ -51,6 +51,7 @@ use crate::guard::{Collapse, Flip, GuardedCage, Refusal, Tolerances};
 use crate::mesh::MeshIndex;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
+use std::cell::Cell;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::time::Instant;
@@ -357,8 +358,8 @@ pub(crate) fn simplify_within(
     mut at_target: impl FnMut(usize, Vec<DVec3>, Vec<[u32; 3]>),
 ) -> Result<SimplifyStats, SimplifyError> {
     let Within { margin, reach, .. } = within;
-    let mut run = Collapses::new(State::new(positions, triangles, index, margin, reach));
-    run.mesh_volume = within.mesh_volume;
+    let st = State::new(positions, triangles, index, margin, reach);
+    let mut run = Collapses::new(st, within.mesh_volume);
     let mut targets: Vec<usize> = targets.to_vec();
     targets.sort_unstable_by(|a, b| b.cmp(a));
     for &target in &targets {
@@ -477,8 +478,9 @@ struct Collapses<'a> {
 }
 
 impl<'a> Collapses<'a> {
-    /// The cage of `st` with every edge queued.
-    fn new(st: State<'a>) -> Collapses<'a> {
+    /// The cage of `st` with every edge queued, around a mesh of volume `mesh_volume` when it
+    /// is closed.
+    fn new(st: State<'a>, mesh_volume: Option<f64>) -> Collapses<'a> {
         let mut heap: EdgeHeap = BinaryHeap::new();
         for t in st.cage.triangles() {
             for k in 0..3 {
@@ -495,7 +497,7 @@ impl<'a> Collapses<'a> {
             progressed: true,
             unsticks: 0,
             may_widen: true,
-            mesh_volume: None,
+            mesh_volume,
         }
     }
 
@@ -1408,12 +1410,25 @@ impl<'a> State<'a> {
     /// mesh's closest points to 15 points of the face (coarse meshes, whose faces come nearer
     /// between their vertices).
     fn contacts(&self, t: [u32; 3], band: f64, gap: f64) -> Vec<Contact> {
+        self.contacts_searched(t, band, gap, true).0
+    }
+
+    /// [`State::contacts`] and the number of hierarchy leaves searched, where `prune: false`
+    /// searches every box in reach (for the tests, which check that the pruning changes
+    /// nothing).
+    fn contacts_searched(
+        &self,
+        t: [u32; 3],
+        band: f64,
+        gap: f64,
+        prune: bool,
+    ) -> (Vec<Contact>, usize) {
         const K: usize = 4;
         let c: Tri = t.map(|i| self.pos(i));
         let cr = (c[1] - c[0]).cross(c[2] - c[0]);
         let a2 = cr.length_squared();
         if a2 == 0.0 {
-            return Vec::new();
+            return (Vec::new(), 0);
         }
         let band = band + gap;
         let nn = cr / a2.sqrt();
@@ -1422,45 +1437,16 @@ impl<'a> State<'a> {
             let w1 = (c[2] - q).cross(c[0] - q).dot(cr) / a2;
             [w0, w1, 1.0 - w0 - w1]
         };
+        let cell = |x: f64| ((x * K as f64).max(0.0) as usize).min(K - 1);
         // (distance, barycentrics of the face's point, unit direction from the mesh point).
-        let mut best = [(f64::INFINITY, [0.0; 3], DVec3::ZERO); K * K + 1];
-        let mut keep = |d: f64, w: [f64; 3], u: DVec3| {
-            let cell = |x: f64| ((x * K as f64) as usize).min(K - 1);
-            let r = cell(w[0]) * K + cell(w[1]);
-            for k in [r, K * K] {
-                if d < best[k].0 {
-                    best[k] = (d, w, u);
+        let best = [(); K * K + 1].map(|_| Cell::new((f64::INFINITY, [0.0; 3], DVec3::ZERO)));
+        let keep = |d: f64, w: [f64; 3], u: DVec3| {
+            for k in [cell(w[0]) * K + cell(w[1]), K * K] {
+                if d < best[k].get().0 {
+                    best[k].set((d, w, u));
                 }
             }
         };
-        let bx = tri_aabb(&c).dilate(band);
-        let na = nn.abs();
-        // Only the slab behind the face's plane, `band` deep, can hold a constraint.
-        let slab = |b: &Aabb| {
-            let h = nn.dot(b.center() - c[0]);
-            let r = na.dot((b.max - b.min) * 0.5);
-            b.overlaps(&bx) && h - r <= 0.0 && h + r >= -band
-        };
-        let corners = self.index.first_corners();
-        corners.bvh.visit(slab, |m| {
-            let p = corners.points[m as usize];
-            let h = nn.dot(c[0] - p);
-            if !bx.contains(p) || h <= 0.0 || h > band {
-                return true;
-            }
-            let w = bary(p);
-            if w.iter().all(|&x| x >= 0.0) {
-                keep(h, w, nn);
-            } else if w.iter().all(|&x| x >= -0.5) {
-                // Beside the face, nearest to an edge or corner of it.
-                let q = closest_point_triangle(p, &c);
-                let d = q.distance(p);
-                if d > 0.0 && d <= band {
-                    keep(d, bary(q), (q - p) / d);
-                }
-            }
-            true
-        });
         const G: usize = 4;
         let mut hint = None;
         for i in 0..=G {
@@ -1475,8 +1461,94 @@ impl<'a> State<'a> {
                 }
             }
         }
+        let bx = tri_aabb(&c).dilate(band);
+        let na = nn.abs();
+        // The barycentrics are affine in the point: their gradients bound them over a box.
+        let signed = [cr.cross(c[2] - c[1]) / a2, cr.cross(c[0] - c[2]) / a2];
+        let grad = [signed[0], signed[1], -signed[0] - signed[1]].map(DVec3::abs);
+        // Rounding slack for the depth bound, far above the error of either side's arithmetic.
+        let slack = 1e-9 * (1.0 + c[0].abs().max_element() + (bx.max - bx.min).max_element());
+        // The farthest of the kept distances in the parts of the face that a box's points can
+        // fall in. Part (i, j) holds the points with w0 in [i, i + 1) / K and w1 in
+        // [j, j + 1) / K, so i + j < K but on the edge w2 = 0 (its quarter points, as the
+        // samples above, fall in parts with i + j = K). A box within the face (barycentrics
+        // bounded with a slack far above their rounding) reaches the parts its barycentrics
+        // span; a box beyond an edge reaches any part, through the closest points on the edges.
+        let farthest_kept = |centre: DVec3, half: DVec3| {
+            let w0 = 1.0 + signed[0].dot(centre - c[0]);
+            let w1 = signed[1].dot(centre - c[0]);
+            let w = [w0, w1, 1.0 - w0 - w1];
+            let lo = [0, 1, 2].map(|k| w[k] - grad[k].dot(half) - 1e-6);
+            let hi = [0, 1].map(|k| w[k] + grad[k].dot(half) + 1e-6);
+            let (mut i0, mut i1, mut j0, mut j1) = (0, K - 1, 0, K - 1);
+            let within = lo.iter().all(|&x| x >= 0.0);
+            if within {
+                (i0, i1, j0, j1) = (cell(lo[0]), cell(hi[0]), cell(lo[1]), cell(hi[1]));
+            }
+            let mut far = 0.0f64;
+            for i in i0..=i1 {
+                for j in j0..=j1 {
+                    if i + j < K || (i + j == K && !within) {
+                        far = far.max(best[i * K + j].get().0);
+                    }
+                }
+            }
+            far
+        };
+        // Only the slab behind the face's plane, `band` deep, can hold a constraint; and a box
+        // can change nothing kept when even its nearest possible point is no nearer than what
+        // is kept in every part of the face it can reach (a point's distance is never less than
+        // its depth behind the plane). Both are conservative: what is kept is as without them.
+        // The boxes nearest the plane are searched first, so that the parts fill early.
+        let depth = |b: &Aabb| nn.dot(c[0] - b.center()) - na.dot((b.max - b.min) * 0.5);
+        let can_change = |b: &Aabb, depth: f64| {
+            let half = (b.max - b.min) * 0.5;
+            b.overlaps(&bx)
+                && depth <= band
+                && depth + 2.0 * na.dot(half) >= 0.0
+                && (!prune || depth - slack < farthest_kept(b.center(), half))
+        };
+        let corners = self.index.first_corners();
+        let tree = &corners.bvh;
+        let mut stack = [(0usize, 0.0f64); 64];
+        let (mut top, mut leaves) = (0, 0);
+        if !tree.is_empty() {
+            stack[0] = (0, depth(tree.node_box(0)));
+            top = 1;
+        }
+        while top > 0 {
+            top -= 1;
+            let (k, lower) = stack[top];
+            if !can_change(tree.node_box(k), lower) {
+                continue;
+            }
+            if !tree.is_leaf(k) {
+                tree.push_children(k, &depth, &mut stack, &mut top);
+                continue;
+            }
+            leaves += 1;
+            for &m in tree.leaf_items(k) {
+                let p = corners.points[m as usize];
+                let h = nn.dot(c[0] - p);
+                if !bx.contains(p) || h <= 0.0 || h > band {
+                    continue;
+                }
+                let w = bary(p);
+                if w.iter().all(|&x| x >= 0.0) {
+                    keep(h, w, nn);
+                } else if w.iter().all(|&x| x >= -0.5) {
+                    // Beside the face, nearest to an edge or corner of it.
+                    let q = closest_point_triangle(p, &c);
+                    let d = q.distance(p);
+                    if d > 0.0 && d <= band {
+                        keep(d, bary(q), (q - p) / d);
+                    }
+                }
+            }
+        }
+        let best = best.map(Cell::into_inner);
         let nearest = best[K * K].0;
-        best[..K * K]
+        let cons = best[..K * K]
             .iter()
             .filter(|&&(d, _, _)| d < nearest + band)
             .map(|&(d, w, u)| Contact {
@@ -1484,7 +1556,8 @@ impl<'a> State<'a> {
                 a: w.map(|x| u * x),
                 rhs: gap - d,
             })
-            .collect()
+            .collect();
+        (cons, leaves)
     }
 
     fn compact(&self) -> (Vec<DVec3>, Vec<[u32; 3]>) {
@@ -1641,6 +1714,7 @@ impl<'a> State<'a> {
 
 /// A linear constraint of the joint descent on the displacements `dx` of a face's corners:
 /// `sum_k a[k] . dx[corners[k]] >= rhs`.
+#[derive(Debug, PartialEq)]
 struct Contact {
     corners: [u32; 3],
     a: [DVec3; 3],
@@ -1760,6 +1834,85 @@ mod tests {
         assert_valid(&mesh, &p, t, margin);
     }
 
+    /// The descent's constraints are the same whether the search prunes the boxes that can
+    /// change nothing or not, for every face of cages held tight around a built torus and, when
+    /// present, the shared horse (48k vertices, where the pruning matters), at bands from a
+    /// tenth of an edge to two edges; and the pruning searches fewer leaves.
+    #[test]
+    fn the_contact_search_prunes_nothing_it_keeps() {
+        let mut meshes = vec![("torus", torus(64, 24))];
+        let path = shared_mesh("horse.ply");
+        match crate::io::read_mesh(&path) {
+            Ok(horse) => meshes.push(("horse", horse)),
+            Err(_) => println!("skipped the horse: {} not readable", path.display()),
+        }
+        for (name, mesh) in &meshes {
+            let (pos, tris, margin) = voxel_cage(mesh);
+            let index = MeshIndex::new(mesh);
+            let mut st = State::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
+            st.tighten(TIGHTEN_PASSES);
+            let (mut leaves, mut pruned) = (0, 0);
+            let mut kept = 0;
+            for (f, &t) in st.cage.triangles().iter().enumerate() {
+                if !st.cage.face_alive(f) {
+                    continue;
+                }
+                let edge = st.pos(t[0]).distance(st.pos(t[1]));
+                for band in [0.1 * edge, 0.6 * edge, 2.0 * edge] {
+                    let gap = DESCENT_GAP * margin;
+                    let (all, n) = st.contacts_searched(t, band, gap, false);
+                    let (some, m) = st.contacts_searched(t, band, gap, true);
+                    assert_eq!(all, some, "{name}: face {f} at band {band}");
+                    (leaves, pruned, kept) = (leaves + n, pruned + m, kept + all.len());
+                }
+            }
+            assert!(kept > 0, "{name}: no contacts at all");
+            assert!(pruned < leaves, "{name}: {pruned} of {leaves} leaves");
+            println!("{name}: {kept} contacts, {pruned} of {leaves} leaves searched");
+        }
+    }
+
+    /// The public entry, which does not know the mesh's volume: targets given in any order
+    /// are reached largest first, each with its exact count and valid by the independent
+    /// check; a `keep_going` that answers false cancels.
+    #[test]
+    fn the_public_simplification_reaches_each_target_valid() {
+        let mesh = torus(64, 24);
+        let (pos, tris, margin) = voxel_cage(&mesh);
+        let index = MeshIndex::new(&mesh);
+        let mut reached = Vec::new();
+        let go = |_: usize| true;
+        let stats = simplify(&pos, &tris, &index, margin, &[60, 120], &go, |n, p, t| {
+            assert_eq!(p.len(), n);
+            assert_valid(&mesh, &p, t, margin);
+            reached.push(n);
+        })
+        .unwrap();
+        assert_eq!(reached, [120, 60]);
+        assert_eq!(stats.vertices, 60);
+        assert!(stats.collapses >= pos.len() - 60, "{stats:?}");
+        let stop = |_: usize| false;
+        let r = simplify(&pos, &tris, &index, margin, &[60], &stop, |_, _, _| {
+            panic!("no target is reached once cancelled")
+        });
+        assert_eq!(r, Err(SimplifyError::Cancelled));
+    }
+
+    /// The shared mesh `name` (`CAGEGEN_MESHES` or `../shared/meshes`).
+    fn shared_mesh(name: &str) -> std::path::PathBuf {
+        std::env::var_os("CAGEGEN_MESHES")
+            .map_or_else(
+                || {
+                    std::path::PathBuf::from(concat!(
+                        env!("CARGO_MANIFEST_DIR"),
+                        "/../shared/meshes"
+                    ))
+                },
+                std::path::PathBuf::from,
+            )
+            .join(name)
+    }
+
     /// The plain resolution-14 cage of `mesh`: positions, triangles and its margin.
     fn voxel_cage(mesh: &crate::TriMesh) -> (Vec<DVec3>, Vec<[u32; 3]>, f64) {
         let c = crate::cage(mesh, &crate::CageOptions::default().with_resolution(14)).unwrap();
@@ -1799,18 +1952,14 @@ mod tests {
         let (pos, tris, margin) = voxel_cage(&mesh);
         let index = MeshIndex::new(&mesh);
         let st = State::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
-        let mut run = Collapses::new(st);
+        let mut run = Collapses::new(st, None);
         HELD.with(|h| h.set(0));
         run.collapse_to(60, &|_| true).unwrap();
         let held = HELD.with(|h| h.get());
         assert!(held > 100, "{held} held for {:?}", run.stats);
         let (p, t) = run.st.compact();
         assert_valid(&mesh, &p, t, margin);
-        let dir = std::env::var_os("CAGEGEN_MESHES").map_or_else(
-            || std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/meshes")),
-            std::path::PathBuf::from,
-        );
-        let path = dir.join("torus.STL");
+        let path = shared_mesh("torus.STL");
         let Ok(shared) = crate::io::read_mesh(&path) else {
             println!("skipped the torus: {} not readable", path.display());
             return;
@@ -1829,13 +1978,8 @@ mod tests {
         let mesh = torus(64, 24);
         let (pos, tris, margin) = voxel_cage(&mesh);
         let index = MeshIndex::new(&mesh);
-        let mut run = Collapses::new(State::new(
-            &pos,
-            &tris,
-            &index,
-            margin,
-            FIRST_REACH * margin,
-        ));
+        let st = State::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
+        let mut run = Collapses::new(st, None);
         let go = |_: usize| true;
         run.collapse_to(60, &go).unwrap();
         run.polish();
@@ -1883,8 +2027,7 @@ mod tests {
         let go = |_: usize| true;
         let refined = |mesh_volume| {
             let st = State::new(&pos, &tris, &index, margin, FIRST_REACH * margin);
-            let mut run = Collapses::new(st);
-            run.mesh_volume = mesh_volume;
+            let mut run = Collapses::new(st, mesh_volume);
             run.collapse_to(40, &go).unwrap();
             run.polish();
             let (p, t) = run.st.compact();
@@ -1916,7 +2059,7 @@ mod tests {
         let (pos, tris, margin) = voxel_cage(&mesh);
         let index = MeshIndex::new(&mesh);
         let reach = FIRST_REACH * margin;
-        let mut run = Collapses::new(State::new(&pos, &tris, &index, margin, reach));
+        let mut run = Collapses::new(State::new(&pos, &tris, &index, margin, reach), None);
         let go = |_: usize| true;
         run.collapse_to(120, &go).unwrap();
         run.polish();
