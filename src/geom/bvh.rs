@@ -241,6 +241,16 @@ impl Bvh {
         &self.order[s * n / self.leaves..(s + 1) * n / self.leaves]
     }
 
+    /// The items under node `k` (every leaf of its subtree: a perfect binary tree in heap
+    /// order puts them side by side).
+    pub fn node_items(&self, k: usize) -> &[u32] {
+        let level = (k + 1).ilog2();
+        let span = self.leaves >> level;
+        let first = (k + 1 - (1 << level)) * span;
+        let n = self.order.len();
+        &self.order[first * n / self.leaves..(first + span) * n / self.leaves]
+    }
+
     /// Number of nodes.
     pub fn node_count(&self) -> usize {
         self.boxes.len()
@@ -353,8 +363,21 @@ impl Bvh {
         stack: &mut [(usize, f64); 64],
         top: &mut usize,
     ) {
+        self.push_children_of_nodes(k, &|k| lower(&self.boxes[k]), stack, top);
+    }
+
+    /// [`Bvh::push_children`] with `lower` bounding a node given by its number, for bounds
+    /// that know more of a node than its box.
+    #[inline]
+    pub fn push_children_of_nodes(
+        &self,
+        k: usize,
+        lower: &impl Fn(usize) -> f64,
+        stack: &mut [(usize, f64); 64],
+        top: &mut usize,
+    ) {
         let (a, b) = (2 * k + 1, 2 * k + 2);
-        let (da, db) = (lower(&self.boxes[a]), lower(&self.boxes[b]));
+        let (da, db) = (lower(a), lower(b));
         let (near, far) = if da <= db {
             ((a, da), (b, db))
         } else {
@@ -465,6 +488,26 @@ mod tests {
             let (_, got) = bvh.nearest(p, d2).unwrap();
             let want = (0..777u32).map(d2).fold(f64::INFINITY, f64::min);
             assert_eq!(got, want);
+        }
+    }
+
+    /// The items under every node are those of the leaves of its subtree.
+    #[test]
+    fn node_items_are_the_leaves_below() {
+        for n in [1, 2, 5, 64, 1000, 4099] {
+            let bvh = Bvh::build(&boxes(n));
+            for k in 0..bvh.node_count() {
+                let mut want = vec![];
+                let mut stack = vec![k];
+                while let Some(j) = stack.pop() {
+                    if bvh.is_leaf(j) {
+                        want.extend_from_slice(bvh.leaf_items(j));
+                    } else {
+                        stack.extend([2 * j + 2, 2 * j + 1]);
+                    }
+                }
+                assert_eq!(bvh.node_items(k), &want[..], "n = {n}, node {k}");
+            }
         }
     }
 

@@ -32,6 +32,68 @@ pub struct MeshIndex {
     /// The first corners of `tris`, each point once, and a hierarchy over them, made when
     /// first asked for ([`MeshIndex::first_corners`]).
     first_corners: std::sync::OnceLock<Points>,
+    /// A slab around the triangles under each node of `bvh`, made when first asked for
+    /// ([`MeshIndex::slabs`]).
+    slabs: std::sync::OnceLock<Vec<Slab>>,
+}
+
+/// The two planes across a node's summed normal that hold its triangles between them: on a
+/// dense mesh a node's triangles lie nearly in a plane at any orientation, where its box is as
+/// thick as it is wide (a cage face hovering over the mesh at about the margin meets the boxes
+/// of every node of a few triangles under it, not their slabs).
+#[derive(Clone, Copy, Debug)]
+struct Slab {
+    /// Unit normal, zero when the node has none (a closed or cancelling set of triangles, or
+    /// one above [`SLAB_ITEMS`]).
+    normal: DVec3,
+    /// Least and greatest `normal . x` over the node's corners, widened by more than their
+    /// rounding.
+    lo: f64,
+    hi: f64,
+}
+
+/// Nodes of up to this many triangles get a slab: a larger node spans curved parts, where its
+/// slab is no thinner than its box, and the nodes near a cage face are small.
+const SLAB_ITEMS: usize = 256;
+
+impl Slab {
+    const NONE: Slab = Slab {
+        normal: DVec3::ZERO,
+        lo: f64::NEG_INFINITY,
+        hi: f64::INFINITY,
+    };
+
+    /// The slab of `tris`.
+    fn of(tris: impl Iterator<Item = Tri> + Clone) -> Slab {
+        let sum: DVec3 = tris.clone().map(|t| (t[1] - t[0]).cross(t[2] - t[0])).sum();
+        let normal = sum.normalize_or_zero();
+        if normal == DVec3::ZERO {
+            return Slab::NONE;
+        }
+        let (mut lo, mut hi, mut scale) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        for c in tris.flatten() {
+            let h = normal.dot(c);
+            (lo, hi, scale) = (lo.min(h), hi.max(h), scale.max(c.abs().max_element()));
+        }
+        let eps = 1e-12 * scale + f64::MIN_POSITIVE;
+        Slab {
+            normal,
+            lo: lo - eps,
+            hi: hi + eps,
+        }
+    }
+
+    /// A lower bound of the distance from `t` to anything in the slab (at most zero when `t`
+    /// reaches into it).
+    #[inline]
+    fn gap(&self, t: &Tri) -> f64 {
+        let [a, b, c] = t.map(|x| self.normal.dot(x));
+        let eps = 1e-12
+            * t.map(|x| x.abs().max_element())
+                .into_iter()
+                .fold(0.0, f64::max);
+        (a.min(b).min(c) - self.hi).max(self.lo - a.max(b).max(c)) - eps
+    }
 }
 
 /// Points and a hierarchy over them (items are indices into `points`).
@@ -58,6 +120,22 @@ impl MeshIndex {
             tree.with_parts(mesh, facts.components, face_component),
             facts,
         )
+    }
+
+    /// The slab of every node of `bvh` ([`Slab::NONE`] above [`SLAB_ITEMS`] triangles).
+    fn slabs(&self) -> &[Slab] {
+        self.slabs.get_or_init(|| {
+            (0..self.bvh.node_count())
+                .into_par_iter()
+                .map(|k| {
+                    let items = self.bvh.node_items(k);
+                    if items.len() > SLAB_ITEMS {
+                        return Slab::NONE;
+                    }
+                    Slab::of(items.iter().map(|&i| self.tris[i as usize]))
+                })
+                .collect()
+        })
     }
 
     /// The first corner of every entry of `tris`, each point once, with a hierarchy over them:
@@ -165,14 +243,20 @@ impl MeshIndex {
         }
         let b = tri_aabb(t);
         let plane = Plane::of(t);
-        // Distance from a box to the plane of `t` and the box-box distance both bound the
-        // distance from `t` to anything in the box from below.
-        let lower = |bx: &Aabb| -> f64 { box_box_distance2(&b, bx).sqrt().max(plane.box_gap(bx)) };
+        let slabs = self.slabs();
+        // Distance from a node's box to the plane of `t`, the box-box distance and the gap
+        // between `t` and the node's slab each bound the distance from `t` to anything in the
+        // node from below.
+        let lower = |k: usize| -> f64 {
+            let bx = self.bvh.node_box(k);
+            let boxes = box_box_distance2(&b, bx).sqrt().max(plane.box_gap(bx));
+            boxes.max(slabs[k].gap(t))
+        };
         let mut bound = need + cap;
         let mut nearest = f64::INFINITY;
         let mut stack = [(0usize, 0.0f64); 64];
         let mut top = 1;
-        stack[0] = (0, lower(self.bvh.node_box(0)));
+        stack[0] = (0, lower(0));
         while top > 0 {
             top -= 1;
             let (k, lb) = stack[top];
@@ -217,7 +301,8 @@ impl MeshIndex {
                     bound = bound.min(d);
                 }
             } else {
-                self.bvh.push_children(k, &lower, &mut stack, &mut top);
+                self.bvh
+                    .push_children_of_nodes(k, &lower, &mut stack, &mut top);
             }
         }
         Some(bound)
@@ -382,6 +467,7 @@ impl Tree {
             representatives,
             bounds: self.bounds,
             first_corners: std::sync::OnceLock::new(),
+            slabs: std::sync::OnceLock::new(),
         }
     }
 }

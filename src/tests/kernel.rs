@@ -84,8 +84,10 @@ fn random_vec(rng: &mut Rng) -> glam::DVec3 {
 
 /// The smoothing's clearance query against the distance to every mesh face, one by one: it
 /// refuses exactly the triangles that come closer than `need`, and otherwise returns a bound
-/// between `need` and the true distance that is not uselessly low.
-fn clearance_agrees_with_brute_force(mesh: &cagegen::TriMesh, queries: usize) {
+/// between `need` and the true distance that is not uselessly low. With `hover`, the query
+/// triangles lie across the direction from the mesh's centre to a vertex, just off it (on a
+/// sphere: hovering over the surface as a cage face does, where the nodes' slabs decide).
+fn clearance_agrees_with_brute_force(mesh: &cagegen::TriMesh, queries: usize, hover: bool) {
     use cagegen::geom::predicates::tri_tri_distance;
     let index = cagegen::MeshIndex::new(mesh);
     let b = mesh.bounds();
@@ -95,14 +97,17 @@ fn clearance_agrees_with_brute_force(mesh: &cagegen::TriMesh, queries: usize) {
     let mut witness = None;
     for _ in 0..queries {
         let v = mesh.pos((rng.unit() * mesh.positions.len() as f64) as u32);
-        let c = v + random_vec(&mut rng) * (0.05 * diag * rng.unit());
         let size = diag * (0.002 + 0.05 * rng.unit());
-        let t = [
-            c + random_vec(&mut rng) * size,
-            c + random_vec(&mut rng) * size,
-            c + random_vec(&mut rng) * size,
-        ];
         let need = diag * (1e-4 + 1e-2 * rng.unit());
+        let t = if hover {
+            let up = (v - (b.min + b.max) * 0.5).normalize();
+            let flat = |x: DVec3| x - up * up.dot(x);
+            let c = v + up * (need * (0.5 + rng.unit()));
+            [(); 3].map(|_| c + flat(random_vec(&mut rng)) * size)
+        } else {
+            let c = v + random_vec(&mut rng) * (0.05 * diag * rng.unit());
+            [(); 3].map(|_| c + random_vec(&mut rng) * size)
+        };
         let cap = 0.02 * diag;
         let brute = (0..mesh.triangles.len())
             .map(|f| tri_tri_distance(&t, &mesh.tri(f)))
@@ -136,10 +141,11 @@ fn clearance_agrees_with_brute_force(mesh: &cagegen::TriMesh, queries: usize) {
 
 #[test]
 fn clearance_query_agrees_with_brute_force() {
-    clearance_agrees_with_brute_force(&icosphere(4, 1.0, [0.0; 3]), 400);
+    clearance_agrees_with_brute_force(&icosphere(4, 1.0, [0.0; 3]), 400, false);
+    clearance_agrees_with_brute_force(&icosphere(6, 1.0, [0.3, -0.2, 0.1]), 150, true);
     let Some(dir) = shared_meshes() else { return };
     let fandisk = cagegen::io::read_mesh(&dir.join("fandisk.obj")).unwrap();
-    clearance_agrees_with_brute_force(&fandisk, 300);
+    clearance_agrees_with_brute_force(&fandisk, 300, false);
 }
 
 /// The hinted distance query, the one bounded to a radius (the descent's samples) and the one
