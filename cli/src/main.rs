@@ -90,9 +90,18 @@ struct FitArgs {
     /// Without it, a cage of --cage-vertices vertices with the mesh's genus is built first.
     #[arg(long)]
     cage: Option<PathBuf>,
-    /// Vertices of the cage built when no --cage is given.
-    #[arg(long, default_value_t = 700, conflicts_with = "cage")]
-    cage_vertices: usize,
+    /// Vertices of the cages built when no --cage is given, tried in turn (comma-separated)
+    /// until a fit's max-norm error is at most --goal; the best fit is kept.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "700,1000",
+        conflicts_with = "cage"
+    )]
+    cage_vertices: Vec<usize>,
+    /// The max-norm error (mesh normalized to [-1, 1]^3) that ends the tries of --cage-vertices.
+    #[arg(long, default_value_t = 1e-2, conflicts_with = "cage")]
+    goal: f64,
     /// Also write the cage built when no --cage is given.
     #[arg(long, conflicts_with = "cage")]
     save_cage: Option<PathBuf>,
@@ -933,34 +942,13 @@ fn fit_control_mesh(
     }
 }
 
-/// The control mesh to fit from: the cage file given (with a warning when its genus is not
-/// the mesh's), or a cage built for the mesh.
-fn fit_start(
+/// The control mesh to fit from: the cage file given, with a warning when its genus is not
+/// the mesh's.
+fn given_cage(
     a: &FitArgs,
+    path: &Path,
     mesh: &cagegen::TriMesh,
 ) -> Result<cagegen::subdiv::ControlMesh, Failure> {
-    use cagegen::subdiv::ControlMesh;
-    let Some(path) = &a.cage else {
-        let opts = cagegen::CageOptions::default().with_target_vertices(a.cage_vertices);
-        let c = cagegen::cage(mesh, &opts).map_err(|e| lib_failure(&a.mesh, e))?;
-        if let Some(out) = &a.save_cage {
-            io::write_mesh(out, &c.mesh.positions, Faces::Triangles(&c.mesh.triangles))
-                .map_err(bad_input)?;
-        }
-        if !a.quiet {
-            eprintln!(
-                "{}: fitting from a cage of {} vertices, genus {} ({:.2} s)",
-                a.mesh.display(),
-                c.mesh.positions.len(),
-                total_genus(&c.mesh).map_or("?".into(), |g| g.to_string()),
-                c.report.seconds.total
-            );
-        }
-        return Ok(ControlMesh::Triangles {
-            positions: c.mesh.positions,
-            triangles: c.mesh.triangles,
-        });
-    };
     let control = fit_control_mesh(path, &a.scheme)?;
     let as_mesh = cagegen::TriMesh::new(control.positions().to_vec(), control_triangles(&control));
     if let (Some(gc), Some(gm)) = (total_genus(&as_mesh), total_genus(mesh)) {
@@ -1014,6 +1002,12 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
             a.smoothness
         )));
     }
+    if a.goal.is_nan() || a.goal < 0.0 {
+        return Err(bad_input(anyhow!(
+            "--goal {} must be zero or positive",
+            a.goal
+        )));
+    }
     if !(0.0..1.0).contains(&a.minimax) {
         return Err(bad_input(anyhow!(
             "--minimax {} must be at least 0 and below 1",
@@ -1021,32 +1015,42 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
         )));
     }
     let mesh = read(&a.mesh)?;
-    let control = fit_start(a, &mesh)?;
-    let cage_path = a.cage.as_ref().unwrap_or(&a.mesh);
-    let scheme = match control.scheme() {
-        subdiv::Scheme::Loop => "loop",
-        subdiv::Scheme::CatmullClark => "catmull-clark",
-    };
     let opts = FitOptions::default()
         .with_levels(a.levels)
         .with_iterations(a.iterations)
         .with_smoothness(a.smoothness)
         .with_minimax(a.minimax);
-    let r = subdiv::fit(&mesh, &control, &opts).map_err(|e| {
+    let fit_failure = |e: SubdivError, cage_path: &Path| {
         let (code, path) = match e {
             SubdivError::Bug { .. } => (3, cage_path),
             SubdivError::EmptyMesh
             | SubdivError::MeshVertexOutOfRange { .. }
             | SubdivError::NonFiniteMesh { .. }
-            | SubdivError::FlatMesh => (2, &a.mesh),
+            | SubdivError::FlatMesh => (2, a.mesh.as_path()),
             _ => (2, cage_path),
         };
         Failure {
             code,
             error: anyhow!("{}: {e}", path.display()),
         }
-    })?;
-    write_fit(a, &r, scheme, control.positions().len())?;
+    };
+    let (r, cage_vertices, tries) = match &a.cage {
+        Some(path) => {
+            let control = given_cage(a, path, &mesh)?;
+            let r = subdiv::fit(&mesh, &control, &opts).map_err(|e| fit_failure(e, path))?;
+            (r, control.positions().len(), Vec::new())
+        }
+        None => {
+            let own = own_cage_fit(a, &mesh, &opts, &fit_failure)?;
+            let n = own.cage.mesh.positions.len();
+            (own.fit, n, own.tries)
+        }
+    };
+    let scheme = match r.control.scheme() {
+        subdiv::Scheme::Loop => "loop",
+        subdiv::Scheme::CatmullClark => "catmull-clark",
+    };
+    write_fit(a, &r, scheme, cage_vertices, &tries)?;
     if !a.quiet {
         println!(
             "{}: {scheme}, level {}, {} control points: max error {:.3e}, RMS {:.3e} (mesh normalized to [-1, 1]^3), {:.2} s",
@@ -1061,12 +1065,55 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
     Ok(0)
 }
 
+/// The fit from cages built for the mesh, at the sizes of `--cage-vertices` until one meets
+/// `--goal`, each try told on stderr; the kept cage written to `--save-cage` when asked.
+fn own_cage_fit(
+    a: &FitArgs,
+    mesh: &cagegen::TriMesh,
+    opts: &cagegen::subdiv::FitOptions,
+    fit_failure: &dyn Fn(cagegen::subdiv::SubdivError, &Path) -> Failure,
+) -> Result<cagegen::subdiv::OwnCageFit, Failure> {
+    use cagegen::subdiv::{fit_own_cage, OwnCageError, OwnCageOptions};
+    let own = OwnCageOptions::default()
+        .with_vertices(&a.cage_vertices)
+        .with_goal(a.goal);
+    let tell = |n: usize, e: f64| {
+        if !a.quiet {
+            eprintln!(
+                "{}: the fit from a cage of {n} vertices: max error {e:.3e}",
+                a.mesh.display()
+            );
+        }
+    };
+    let cage_opts = cagegen::CageOptions::default();
+    let r = fit_own_cage(mesh, &cage_opts, &own, opts, tell).map_err(|e| match e {
+        OwnCageError::Cage { error, .. } => lib_failure(&a.mesh, error),
+        OwnCageError::Fit { error, .. } => fit_failure(error, &a.mesh),
+        e => bad_input(anyhow!("{}: {e}", a.mesh.display())),
+    })?;
+    if let Some(out) = &a.save_cage {
+        let c = &r.cage.mesh;
+        io::write_mesh(out, &c.positions, Faces::Triangles(&c.triangles)).map_err(bad_input)?;
+    }
+    if !a.quiet {
+        eprintln!(
+            "{}: fitted from a cage of {} vertices, genus {} ({:.2} s)",
+            a.mesh.display(),
+            r.cage.mesh.positions.len(),
+            total_genus(&r.cage.mesh).map_or("?".into(), |g| g.to_string()),
+            r.cage.report.seconds.total
+        );
+    }
+    Ok(r)
+}
+
 /// The fitted surface, the fitted control mesh and the fit report, where asked for.
 fn write_fit(
     a: &FitArgs,
     r: &cagegen::subdiv::FitResult,
     scheme: &str,
     cage_vertices: usize,
+    tries: &[cagegen::subdiv::OwnCageTry],
 ) -> Result<(), Failure> {
     use cagegen::subdiv::ControlMesh;
     io::write_mesh(
@@ -1094,6 +1141,7 @@ fn write_fit(
             "smoothness": a.smoothness,
             "minimax": a.minimax,
             "cage_vertices": cage_vertices,
+            "cage_tries": tries,
             "control_vertices": r.control.positions().len(),
             "surface_vertices": r.surface.positions.len(),
             "surface_triangles": r.surface.triangles.len(),

@@ -206,7 +206,9 @@ fn without_a_cage_fit_builds_one_of_the_meshs_genus_and_warns_about_a_wrong_one(
         "--levels",
         "1",
         "--cage-vertices",
-        "150",
+        "150,120",
+        "--goal",
+        "0",
         "--save-cage",
         cage.to_str().unwrap(),
         "--report",
@@ -217,12 +219,26 @@ fn without_a_cage_fit_builds_one_of_the_meshs_genus_and_warns_about_a_wrong_one(
     let t = text(&o);
     assert_eq!(o.status.code(), Some(0), "{t}");
     assert!(!t.contains("warning"), "{t}");
-    let c = cagegen::io::read_mesh(&cage).unwrap();
-    assert_eq!(c.positions.len(), 150);
-    assert_eq!(cagegen::facts(&c).genus, Some(1));
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert!(r["max_error"].as_f64().unwrap() < 0.1, "{r}");
+    // A goal of 0 is never met: both sizes are tried, and the better fit is kept with its cage.
+    let tries = r["cage_tries"].as_array().unwrap();
+    let sizes: Vec<u64> = tries
+        .iter()
+        .map(|x| x["vertices"].as_u64().unwrap())
+        .collect();
+    assert_eq!(sizes, [150, 120], "{r}");
+    let best = tries.iter().min_by(|x, y| {
+        let e = |v: &serde_json::Value| v["max_error"].as_f64().unwrap();
+        e(x).total_cmp(&e(y))
+    });
+    let best = best.unwrap();
+    assert_eq!(r["max_error"], best["max_error"], "{r}");
+    assert_eq!(r["cage_vertices"], best["vertices"], "{r}");
+    let c = cagegen::io::read_mesh(&cage).unwrap();
+    assert_eq!(c.positions.len() as u64, best["vertices"].as_u64().unwrap());
+    assert_eq!(cagegen::facts(&c).genus, Some(1));
     assert!(cagegen::io::read_mesh(&fitted).unwrap().positions.len() > c.positions.len());
 
     // The paper's plain 16^3 cage of the elk has genus 3: a fit from it is warned about.
@@ -257,4 +273,21 @@ fn without_a_cage_fit_builds_one_of_the_meshs_genus_and_warns_about_a_wrong_one(
         t.contains("warning") && t.contains("genus 3") && t.contains("genus 1"),
         "{t}"
     );
+}
+
+#[test]
+fn a_goal_below_zero_is_refused_before_any_work() {
+    let d = scratch("goal");
+    let elk = elk();
+    let o = run(&[
+        "fit",
+        elk.to_str().unwrap(),
+        "--goal=-1",
+        "-o",
+        d.join("fitted.obj").to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{t}");
+    assert!(t.contains("--goal -1 must be zero or positive"), "{t}");
+    assert!(!d.join("fitted.obj").exists());
 }

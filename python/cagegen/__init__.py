@@ -509,23 +509,42 @@ class Fit:
 def fit(
     vertices: Any,
     faces: Any,
-    cage_vertices: Any,
-    cage_faces: Any,
+    cage_vertices: Any = None,
+    cage_faces: Any = None,
     *,
     levels: int = 1,
     iterations: int = 12,
     smoothness: float = 1e-3,
     minimax: float = 0.3,
+    cage_sizes: Sequence[int] = (700, 1000),
+    goal: float = 1e-2,
 ) -> Fit:
     """Fits a subdivision surface to the mesh with the cage as initial control mesh: Loop for
     a triangle cage ((k, 3) faces), Catmull-Clark for a quad cage ((k, 4) faces, e.g.
     ``Cage.quads``). ``levels`` refinements of the cage are fitted (coarser first), at most
     ``iterations`` solves each, with a ``smoothness`` weight on the Laplacian term; then up to
     half as many solves in which a share ``minimax`` (in [0, 1)) of the weight moves to where
-    surface and mesh are farthest apart, for a lower max-norm error (0: least squares alone)."""
+    surface and mesh are farthest apart, for a lower max-norm error (0: least squares alone).
+
+    Without a cage, cages of the mesh's genus are built at each of ``cage_sizes`` vertices in
+    turn until a fit's max-norm error (mesh normalized to [-1, 1]^3) is at most ``goal``; the
+    best fit is returned, its report listing the tries (``cage_tries``) and the cage's size
+    (``cage_vertices``)."""
     m = _mesh(vertices, faces)
-    cv = _points(cage_vertices, "cage_vertices")
-    cf = _faces(cage_faces, "cage_faces", len(cv), corners=(3, 4))
+    if (cage_vertices is None) != (cage_faces is None):
+        raise MeshError("cage_vertices and cage_faces: give both or neither")
+    cv = cf = None
+    if cage_vertices is not None:
+        cv = _points(cage_vertices, "cage_vertices")
+        cf = _faces(cage_faces, "cage_faces", len(cv), corners=(3, 4))
+    if isinstance(cage_sizes, (str, bytes)) or not isinstance(cage_sizes, Sequence):
+        raise _option_error("cage_sizes", f"expected a sequence of integers, got {cage_sizes!r}")
+    sizes = [_int("cage_sizes", n, 4) for n in cage_sizes]
+    if not sizes or None in sizes:
+        raise _option_error("cage_sizes", f"give one or more integers, got {cage_sizes!r}")
+    g = _float("goal", goal)
+    if g is None or g < 0:
+        raise _option_error("goal", f"must be zero or positive, got {goal}")
     s = _float("smoothness", smoothness)
     if s is None or s < 0:
         raise _option_error("smoothness", f"must be zero or positive, got {smoothness}")
@@ -533,7 +552,7 @@ def fit(
     if mm is None or not 0 <= mm < 1:
         raise _option_error("minimax", f"must be at least 0 and below 1, got {minimax}")
     levels_, its = _int("levels", levels, 0), _int("iterations", iterations, 1)
-    out = _core.fit(*m, cv, cf, levels_, its, s, mm)
+    out = _core.fit(*m, cv, cf, levels_, its, s, mm, sizes, g)
     return Fit(*out[:4], report=json.loads(out[4]))
 
 

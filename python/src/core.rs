@@ -353,6 +353,15 @@ pub struct FitOut {
     pub report_json: String,
 }
 
+/// The options of a fit (`levels`, `iterations`, `[smoothness, minimax]`).
+fn fit_options(levels: usize, iterations: usize, [smoothness, minimax]: [f64; 2]) -> FitOptions {
+    FitOptions::default()
+        .with_levels(levels)
+        .with_iterations(iterations)
+        .with_smoothness(smoothness)
+        .with_minimax(minimax)
+}
+
 /// `subdiv::fit` with the cage as control mesh: `quads` given makes it a Catmull-Clark fit.
 pub fn fit(
     mesh: Mesh,
@@ -361,7 +370,7 @@ pub fn fit(
     quads: Option<Vec<[u32; 4]>>,
     levels: usize,
     iterations: usize,
-    [smoothness, minimax]: [f64; 2],
+    weights: [f64; 2],
 ) -> Result<FitOut> {
     let control = match (triangles, quads) {
         (_, Some(quads)) => ControlMesh::Quads {
@@ -374,22 +383,64 @@ pub fn fit(
         },
         (None, None) => return Err(Failure::new(Kind::Mesh, "cage: no faces given")),
     };
-    let opts = FitOptions::default()
-        .with_levels(levels)
-        .with_iterations(iterations)
-        .with_smoothness(smoothness)
-        .with_minimax(minimax);
+    let opts = fit_options(levels, iterations, weights);
     let r = subdiv::fit(&tri(mesh), &control, &opts).map_err(subdiv_failure)?;
+    fit_out(r, &opts, serde_json::json!({}))
+}
+
+/// `subdiv::fit_own_cage`: cages of the mesh's genus at each of `sizes` in turn, until a fit's
+/// max-norm error is at most `goal`; the best fit, with the tries in its report.
+pub fn fit_own_cage(
+    mesh: Mesh,
+    sizes: Vec<usize>,
+    goal: f64,
+    levels: usize,
+    iterations: usize,
+    weights: [f64; 2],
+) -> Result<FitOut> {
+    use cagegen::subdiv::{OwnCageError, OwnCageOptions};
+    if goal.is_nan() || goal < 0.0 {
+        return Err(Failure::new(
+            Kind::BadOption("goal"),
+            format!("goal: must be zero or positive, got {goal}"),
+        ));
+    }
+    if sizes.is_empty() {
+        return Err(Failure::new(
+            Kind::BadOption("cage_sizes"),
+            "cage_sizes: none given",
+        ));
+    }
+    let opts = fit_options(levels, iterations, weights);
+    let own = OwnCageOptions::default()
+        .with_vertices(&sizes)
+        .with_goal(goal);
+    let r = subdiv::fit_own_cage(&tri(mesh), &CageOptions::default(), &own, &opts, |_, _| {})
+        .map_err(|e| match e {
+            OwnCageError::Cage { error, .. } => pipeline_failure(error),
+            OwnCageError::Fit { error, .. } => subdiv_failure(error),
+            e => Failure::new(Kind::BadOption("cage_sizes"), e.to_string()),
+        })?;
+    let extra = serde_json::json!({
+        "cage_vertices": r.cage.mesh.positions.len(),
+        "cage_tries": r.tries,
+        "goal": goal,
+    });
+    fit_out(r.fit, &opts, extra)
+}
+
+/// A fit as the Python side takes it, its report with `extra`'s entries too.
+fn fit_out(r: subdiv::FitResult, opts: &FitOptions, extra: serde_json::Value) -> Result<FitOut> {
     let scheme = match r.control.scheme() {
         subdiv::Scheme::Loop => "loop",
         subdiv::Scheme::CatmullClark => "catmull-clark",
     };
-    let report = serde_json::json!({
+    let mut report = serde_json::json!({
         "scheme": scheme,
-        "levels": levels,
-        "iterations_per_level": iterations,
-        "smoothness": smoothness,
-        "minimax": minimax,
+        "levels": opts.levels,
+        "iterations_per_level": opts.iterations,
+        "smoothness": opts.smoothness,
+        "minimax": opts.minimax,
         "normalization": "mesh bounding box centred, longest side 2 ([-1, 1]^3)",
         "scale": r.scale,
         "max_error": r.max_error,
@@ -399,6 +450,9 @@ pub fn fit(
         "iterations": r.iterations,
         "seconds": r.seconds,
     });
+    if let (Some(o), serde_json::Value::Object(e)) = (report.as_object_mut(), extra) {
+        o.extend(e);
+    }
     let control_faces = match &r.control {
         ControlMesh::Triangles { triangles, .. } => triangles.iter().map(|t| t.to_vec()).collect(),
         ControlMesh::Quads { quads, .. } => quads.iter().map(|q| q.to_vec()).collect(),

@@ -309,30 +309,41 @@ type FitResult<'py> = (
 );
 
 /// Fits a subdivision surface: (control vertices, control faces, surface vertices, surface
-/// faces, report JSON). Cage faces with 4 columns make it Catmull-Clark.
+/// faces, report JSON). Cage faces with 4 columns make it Catmull-Clark; without a cage, cages
+/// of `cage_sizes` vertices are built in turn until a fit's max-norm error is at most `goal`.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 fn fit<'py>(
     py: Python<'py>,
     vertices: PyReadonlyArray2<'py, f64>,
     faces_: PyReadonlyArray2<'py, u32>,
-    cage_vertices: PyReadonlyArray2<'py, f64>,
-    cage_faces: PyReadonlyArray2<'py, u32>,
+    cage_vertices: Option<PyReadonlyArray2<'py, f64>>,
+    cage_faces: Option<PyReadonlyArray2<'py, u32>>,
     levels: usize,
     iterations: usize,
     smoothness: f64,
     minimax: f64,
+    cage_sizes: Vec<usize>,
+    goal: f64,
 ) -> PyResult<FitResult<'py>> {
     let m = mesh(&vertices, &faces_)?;
-    let cv = points(&cage_vertices)?;
-    let (tris, quads) = if cage_faces.shape()[1] == 4 {
-        (None, Some(faces::<4>(&cage_faces)?))
-    } else {
-        (Some(faces::<3>(&cage_faces)?), None)
+    let weights = [smoothness, minimax];
+    let r = match (cage_vertices, cage_faces) {
+        (Some(cage_vertices), Some(cage_faces)) => {
+            let cv = points(&cage_vertices)?;
+            let (tris, quads) = if cage_faces.shape()[1] == 4 {
+                (None, Some(faces::<4>(&cage_faces)?))
+            } else {
+                (Some(faces::<3>(&cage_faces)?), None)
+            };
+            run(py, move || {
+                core::fit(m, cv, tris, quads, levels, iterations, weights)
+            })?
+        }
+        _ => run(py, move || {
+            core::fit_own_cage(m, cage_sizes, goal, levels, iterations, weights)
+        })?,
     };
-    let r = run(py, move || {
-        core::fit(m, cv, tris, quads, levels, iterations, [smoothness, minimax])
-    })?;
     let k = r.control_faces.first().map_or(3, Vec::len);
     let flat: Vec<i64> = r
         .control_faces

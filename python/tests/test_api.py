@@ -375,6 +375,31 @@ def test_fit_loop_and_catmull_clark(sphere):
         assert e.value.option == "minimax"
 
 
+def test_fit_without_a_cage_builds_its_own(sphere):
+    v, f = sphere
+    # A goal of 0 is never met: every size is tried, and the best fit is kept.
+    r = cagegen.fit(v, f, cage_sizes=(40, 60), goal=0.0, iterations=3)
+    tries = r.report["cage_tries"]
+    assert [t["vertices"] for t in tries] == [40, 60]
+    best = min(tries, key=lambda t: t["max_error"])
+    assert r.report["max_error"] == best["max_error"]
+    assert r.report["cage_vertices"] == best["vertices"]
+    assert r.report["scheme"] == "loop" and r.report["goal"] == 0.0
+    assert len(r.control_vertices) > best["vertices"]
+    # A goal the first fit meets ends the tries there.
+    one = cagegen.fit(v, f, cage_sizes=(40, 60), goal=1.0, iterations=3)
+    assert [t["vertices"] for t in one.report["cage_tries"]] == [40]
+    for bad, option in (((), "cage_sizes"), ((3,), "cage_sizes"), ("40", "cage_sizes")):
+        with pytest.raises(cagegen.OptionError) as e:
+            cagegen.fit(v, f, cage_sizes=bad)
+        assert e.value.option == option
+    with pytest.raises(cagegen.OptionError) as e:
+        cagegen.fit(v, f, goal=-1.0)
+    assert e.value.option == "goal"
+    with pytest.raises(cagegen.MeshError):
+        cagegen.fit(v, f, v)
+
+
 def test_fit_minimax_reweighting_is_passed_through(sphere):
     # Least squares alone stop at the iteration budget; the reweighting adds solves after
     # them, and the report says which share was used.

@@ -6,7 +6,8 @@
 //! [`catmull_clark_matrix`], [`catmull_clark_limit_matrix`]: `new_points = S * points`) with the
 //! refined connectivity, and, from [`fit`], control points moved so that the limit surface
 //! approximates the mesh, with the two-sided max-norm and RMS errors of every iteration measured
-//! with the mesh normalized to `[-1, 1]^3`. The schemes are Loop's (C. Loop, MS thesis, U. Utah,
+//! with the mesh normalized to `[-1, 1]^3`; [`fit_own_cage`] builds the cage itself, at a few
+//! sizes until one fit's error meets a goal. The schemes are Loop's (C. Loop, MS thesis, U. Utah,
 //! 1987) and Catmull and Clark's (CAD 1978, doi:10.1016/0010-4485(78)90110-0), with the limit
 //! masks of Hoppe et al. (SIGGRAPH 1994, doi:10.1145/192161.192233) and Halstead, Kass and DeRose
 //! (SIGGRAPH 1993, doi:10.1145/166117.166121). The fitting is the closest-point iteration of
@@ -20,11 +21,13 @@
 //! allowed and follow the cubic B-spline boundary rules.
 
 mod fit;
+mod own;
 mod schemes;
 mod sparse;
 mod topology;
 
 pub use fit::{fit, FitIteration, FitOptions, FitResult, FitTimings};
+pub use own::{fit_own_cage, OwnCageError, OwnCageFit, OwnCageOptions, OwnCageTry};
 pub use sparse::SparseMatrix;
 
 use crate::extract::split_quads;
