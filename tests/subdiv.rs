@@ -866,6 +866,33 @@ fn fits_rocker_arm_with_loop() {
     fit_corpus_mesh("rocker-arm.obj", false, [1.5e-2, 7e-3]);
 }
 
+/// Issue 18's goal, one Loop level under 1e-2, on the armadillo, whose 700-vertex cage misses
+/// it (1.28e-2: its fingers and claws): the fit from cages of its own tries 1000 vertices next
+/// and keeps that (measured 9.71e-3; 42 s for both tries).
+#[test]
+fn the_armadillo_fits_under_a_hundredth_from_its_own_cages() {
+    use cagegen::subdiv::{fit_own_cage, OwnCageOptions};
+    let Some(mesh) = corpus_mesh("armadillo.obj") else {
+        println!("skipped: the shared meshes are not here");
+        return;
+    };
+    let own = OwnCageOptions::default();
+    let r = fit_own_cage(
+        &mesh,
+        &CageOptions::default(),
+        &own,
+        &FitOptions::default(),
+        |_, _| {},
+    )
+    .unwrap();
+    let sizes: Vec<usize> = r.tries.iter().map(|t| t.vertices).collect();
+    assert_eq!(sizes, [700, 1000], "{:?}", r.tries);
+    assert!(r.tries[0].max_error > own.goal, "{:?}", r.tries);
+    assert!(r.fit.max_error < own.goal, "{:?}", r.tries);
+    assert_eq!(r.cage.mesh.positions.len(), 1000);
+    check_fit("armadillo.obj from its own cages", &mesh, &r.fit);
+}
+
 #[test]
 fn fits_fandisk_with_catmull_clark() {
     // Measured: 4.4e-3 after one level (least squares alone: 7.6e-3).
