@@ -206,6 +206,7 @@ impl<'a> GuardedCage<'a> {
             .par_iter()
             .map(|t| tri_aabb(&corners(t)))
             .collect();
+        index.prepare_clearance();
         let clearance: Vec<f64> = triangles
             .par_iter()
             .map(|t| {

@@ -303,8 +303,8 @@ struct State<'a> {
     keep_shape: bool,
 }
 
-/// Simplifies the cage (`positions`, `triangles`) to each of `targets` (vertex counts, in
-/// decreasing order), calling `at_target(target, positions, triangles)` with a compact copy of
+/// Simplifies the cage (`positions`, `triangles`) to each of `targets` (vertex counts, in any
+/// order: the largest is reached first), calling `at_target(target, positions, triangles)` with a compact copy of
 /// the valid cage each time one is reached. `margin` is the smallest gap to keep (absolute).
 /// `keep_going(vertices)` is asked every few dozen collapses and between the steps at a target;
 /// when it answers false the simplification ends with [`SimplifyError::Cancelled`]. The index
@@ -1369,7 +1369,9 @@ impl<'a> State<'a> {
                 })
                 .collect();
             // Each face's contacts are independent of the others'; collected in face order, so
-            // the result does not depend on the thread count.
+            // the result does not depend on the thread count. The mesh's points and their
+            // hierarchy are made here, before the parallel loop (see `prepare_clearance`).
+            self.index.first_corners();
             let cons: Vec<Contact> = (0..self.cage.triangles().len())
                 .into_par_iter()
                 .filter(|&f| self.cage.face_alive(f))
@@ -1499,7 +1501,10 @@ impl<'a> State<'a> {
         // can change nothing kept when even its nearest possible point is no nearer than what
         // is kept in every part of the face it can reach (a point's distance is never less than
         // its depth behind the plane). Both are conservative: what is kept is as without them.
-        // The boxes nearest the plane are searched first, so that the parts fill early.
+        // The boxes nearest the plane are searched first, so that the parts fill early, and
+        // after the samples above: against the search before (samples last, boxes in tree
+        // order) only exact ties between two points' distances can go the other way (the
+        // cages of session 19's measurements came out byte-identical).
         let depth = |b: &Aabb| nn.dot(c[0] - b.center()) - na.dot((b.max - b.min) * 0.5);
         let can_change = |b: &Aabb, depth: f64| {
             let half = (b.max - b.min) * 0.5;
@@ -1714,7 +1719,7 @@ impl<'a> State<'a> {
 
 /// A linear constraint of the joint descent on the displacements `dx` of a face's corners:
 /// `sum_k a[k] . dx[corners[k]] >= rhs`.
-#[derive(Debug, PartialEq)]
+#[cfg_attr(test, derive(Debug, PartialEq))]
 struct Contact {
     corners: [u32; 3],
     a: [DVec3; 3],

@@ -867,8 +867,8 @@ fn fits_rocker_arm_with_loop() {
 }
 
 /// Issue 18's goal, one Loop level under 1e-2, on the armadillo, whose 700-vertex cage misses
-/// it (1.28e-2: its fingers and claws): the fit from cages of its own tries 1000 vertices next
-/// and keeps that (measured 9.71e-3; 42 s for both tries).
+/// it (1.28e-2: its fingers and claws): the fit from cages of its own meets it by default
+/// (from 1000 vertices, 9.71e-3; 42 s for both tries).
 #[test]
 fn the_armadillo_fits_under_a_hundredth_from_its_own_cages() {
     use cagegen::subdiv::{fit_own_cage, OwnCageOptions};
@@ -885,11 +885,14 @@ fn the_armadillo_fits_under_a_hundredth_from_its_own_cages() {
         |_, _| {},
     )
     .unwrap();
-    let sizes: Vec<usize> = r.tries.iter().map(|t| t.vertices).collect();
-    assert_eq!(sizes, [700, 1000], "{:?}", r.tries);
-    assert!(r.tries[0].max_error > own.goal, "{:?}", r.tries);
-    assert!(r.fit.max_error < own.goal, "{:?}", r.tries);
-    assert_eq!(r.cage.mesh.positions.len(), 1000);
+    // The tries stop at the first fit that meets the goal, and the best is kept (measured:
+    // 1.28e-2 from 700 vertices, 9.71e-3 from 1000).
+    let (last, before) = r.tries.split_last().unwrap();
+    assert!(last.max_error <= own.goal, "{:?}", r.tries);
+    assert!(before.iter().all(|t| t.max_error > own.goal), "{:?}", r.tries);
+    assert_eq!(r.fit.max_error, last.max_error);
+    assert_eq!(r.cage.mesh.positions.len(), last.vertices);
+    assert_eq!(r.stopped, None);
     check_fit("armadillo.obj from its own cages", &mesh, &r.fit);
 }
 

@@ -87,7 +87,7 @@ struct FitArgs {
     /// The dense mesh.
     mesh: PathBuf,
     /// The starting control mesh, usually its cage (`cagegen cage --quads` for Catmull-Clark).
-    /// Without it, a cage of --cage-vertices vertices with the mesh's genus is built first.
+    /// Without it, cages of the mesh's genus are built at the sizes of --cage-vertices.
     #[arg(long)]
     cage: Option<PathBuf>,
     /// Vertices of the cages built when no --cage is given, tried in turn (comma-separated)
@@ -1034,23 +1034,28 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
             error: anyhow!("{}: {e}", path.display()),
         }
     };
-    let (r, cage_vertices, tries) = match &a.cage {
+    let (r, cage_vertices, own) = match &a.cage {
         Some(path) => {
             let control = given_cage(a, path, &mesh)?;
             let r = subdiv::fit(&mesh, &control, &opts).map_err(|e| fit_failure(e, path))?;
-            (r, control.positions().len(), Vec::new())
+            (r, control.positions().len(), serde_json::json!({}))
         }
         None => {
             let own = own_cage_fit(a, &mesh, &opts, &fit_failure)?;
             let n = own.cage.mesh.positions.len();
-            (own.fit, n, own.tries)
+            let extra = serde_json::json!({
+                "goal": a.goal,
+                "cage_tries": own.tries,
+                "cage_tries_stopped": own.stopped.map(|e| e.to_string()),
+            });
+            (own.fit, n, extra)
         }
     };
     let scheme = match r.control.scheme() {
         subdiv::Scheme::Loop => "loop",
         subdiv::Scheme::CatmullClark => "catmull-clark",
     };
-    write_fit(a, &r, scheme, cage_vertices, &tries)?;
+    write_fit(a, &r, scheme, cage_vertices, own)?;
     if !a.quiet {
         println!(
             "{}: {scheme}, level {}, {} control points: max error {:.3e}, RMS {:.3e} (mesh normalized to [-1, 1]^3), {:.2} s",
@@ -1086,11 +1091,30 @@ fn own_cage_fit(
         }
     };
     let cage_opts = cagegen::CageOptions::default();
-    let r = fit_own_cage(mesh, &cage_opts, &own, opts, tell).map_err(|e| match e {
-        OwnCageError::Cage { error, .. } => lib_failure(&a.mesh, error),
+    let failure = |e: OwnCageError| match e {
+        OwnCageError::Cage { vertices, error } => {
+            let mut f = lib_failure(&a.mesh, error);
+            f.error = f.error.context(format!("the cage of {vertices} vertices"));
+            f
+        }
         OwnCageError::Fit { error, .. } => fit_failure(error, &a.mesh),
+        OwnCageError::Option { option, message } => {
+            let flag = if option == "goal" {
+                "--goal"
+            } else {
+                "--cage-vertices"
+            };
+            bad_input(anyhow!("{flag}: {message}"))
+        }
         e => bad_input(anyhow!("{}: {e}", a.mesh.display())),
-    })?;
+    };
+    let r = fit_own_cage(mesh, &cage_opts, &own, opts, tell).map_err(failure)?;
+    if let (Some(e), false) = (&r.stopped, a.quiet) {
+        eprintln!(
+            "warning: {}: the tries stopped at {e}; the best fit so far is kept",
+            a.mesh.display()
+        );
+    }
     if let Some(out) = &a.save_cage {
         let c = &r.cage.mesh;
         io::write_mesh(out, &c.positions, Faces::Triangles(&c.triangles)).map_err(bad_input)?;
@@ -1113,7 +1137,7 @@ fn write_fit(
     r: &cagegen::subdiv::FitResult,
     scheme: &str,
     cage_vertices: usize,
-    tries: &[cagegen::subdiv::OwnCageTry],
+    own: serde_json::Value,
 ) -> Result<(), Failure> {
     use cagegen::subdiv::ControlMesh;
     io::write_mesh(
@@ -1130,7 +1154,7 @@ fn write_fit(
         io::write_mesh(path, r.control.positions(), faces).map_err(bad_input)?;
     }
     if let Some(path) = &a.report {
-        let v = serde_json::json!({
+        let mut v = serde_json::json!({
             "mesh_file": a.mesh.display().to_string(),
             "cage_file": a.cage.as_ref().or(a.save_cage.as_ref()).map(|p| p.display().to_string()),
             "output_file": a.output.display().to_string(),
@@ -1141,7 +1165,6 @@ fn write_fit(
             "smoothness": a.smoothness,
             "minimax": a.minimax,
             "cage_vertices": cage_vertices,
-            "cage_tries": tries,
             "control_vertices": r.control.positions().len(),
             "surface_vertices": r.surface.positions.len(),
             "surface_triangles": r.surface.triangles.len(),
@@ -1154,6 +1177,10 @@ fn write_fit(
             "iterations": r.iterations,
             "seconds": r.seconds,
         });
+        // The tries of the cages built for the fit, when it built them.
+        if let (Some(o), serde_json::Value::Object(extra)) = (v.as_object_mut(), own) {
+            o.extend(extra);
+        }
         write_json(path, &v)?;
     }
     Ok(())

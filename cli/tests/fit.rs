@@ -276,7 +276,7 @@ fn without_a_cage_fit_builds_one_of_the_meshs_genus_and_warns_about_a_wrong_one(
 }
 
 #[test]
-fn a_goal_below_zero_is_refused_before_any_work() {
+fn a_goal_below_zero_or_a_size_below_four_is_refused_before_any_work() {
     let d = scratch("goal");
     let elk = elk();
     let o = run(&[
@@ -289,5 +289,19 @@ fn a_goal_below_zero_is_refused_before_any_work() {
     let t = text(&o);
     assert_eq!(o.status.code(), Some(2), "{t}");
     assert!(t.contains("--goal -1 must be zero or positive"), "{t}");
+    assert!(!d.join("fitted.obj").exists());
+    // A size below 4 is refused before any cage is built, naming the option.
+    let o = run(&[
+        "fit",
+        elk.to_str().unwrap(),
+        "--cage-vertices",
+        "700,3",
+        "-o",
+        d.join("fitted.obj").to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{t}");
+    assert!(t.contains("--cage-vertices: a cage has at least 4 vertices, not 3"), "{t}");
+    assert!(!t.contains("max error"), "{t}");
     assert!(!d.join("fitted.obj").exists());
 }

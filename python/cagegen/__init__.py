@@ -537,6 +537,8 @@ def fit(
     if cage_vertices is not None:
         cv = _points(cage_vertices, "cage_vertices")
         cf = _faces(cage_faces, "cage_faces", len(cv), corners=(3, 4))
+    if isinstance(cage_sizes, np.ndarray):
+        cage_sizes = cage_sizes.tolist()
     if isinstance(cage_sizes, (str, bytes)) or not isinstance(cage_sizes, Sequence):
         raise _option_error("cage_sizes", f"expected a sequence of integers, got {cage_sizes!r}")
     sizes = [_int("cage_sizes", n, 4) for n in cage_sizes]

@@ -399,31 +399,33 @@ pub fn fit_own_cage(
     weights: [f64; 2],
 ) -> Result<FitOut> {
     use cagegen::subdiv::{OwnCageError, OwnCageOptions};
-    if goal.is_nan() || goal < 0.0 {
-        return Err(Failure::new(
-            Kind::BadOption("goal"),
-            format!("goal: must be zero or positive, got {goal}"),
-        ));
-    }
-    if sizes.is_empty() {
-        return Err(Failure::new(
-            Kind::BadOption("cage_sizes"),
-            "cage_sizes: none given",
-        ));
-    }
     let opts = fit_options(levels, iterations, weights);
     let own = OwnCageOptions::default()
         .with_vertices(&sizes)
         .with_goal(goal);
+    let failure = |e: OwnCageError| match e {
+        OwnCageError::Cage { vertices, error } => {
+            let mut f = pipeline_failure(error);
+            f.message = format!("the cage of {vertices} vertices: {}", f.message);
+            f
+        }
+        OwnCageError::Fit { error, .. } => subdiv_failure(error),
+        OwnCageError::Option { option, message } => {
+            let keyword = if option == "goal" {
+                "goal"
+            } else {
+                "cage_sizes"
+            };
+            Failure::new(Kind::BadOption(keyword), format!("{keyword}: {message}"))
+        }
+        e => Failure::new(Kind::Internal, e.to_string()),
+    };
     let r = subdiv::fit_own_cage(&tri(mesh), &CageOptions::default(), &own, &opts, |_, _| {})
-        .map_err(|e| match e {
-            OwnCageError::Cage { error, .. } => pipeline_failure(error),
-            OwnCageError::Fit { error, .. } => subdiv_failure(error),
-            e => Failure::new(Kind::BadOption("cage_sizes"), e.to_string()),
-        })?;
+        .map_err(failure)?;
     let extra = serde_json::json!({
         "cage_vertices": r.cage.mesh.positions.len(),
         "cage_tries": r.tries,
+        "cage_tries_stopped": r.stopped.map(|e| e.to_string()),
         "goal": goal,
     });
     fit_out(r.fit, &opts, extra)

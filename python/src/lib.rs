@@ -340,9 +340,14 @@ fn fit<'py>(
                 core::fit(m, cv, tris, quads, levels, iterations, weights)
             })?
         }
-        _ => run(py, move || {
+        (None, None) => run(py, move || {
             core::fit_own_cage(m, cage_sizes, goal, levels, iterations, weights)
         })?,
+        _ => {
+            return Err(MeshError::new_err(
+                "cage_vertices and cage_faces: give both or neither",
+            ))
+        }
     };
     let k = r.control_faces.first().map_or(3, Vec::len);
     let flat: Vec<i64> = r

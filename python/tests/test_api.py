@@ -386,9 +386,10 @@ def test_fit_without_a_cage_builds_its_own(sphere):
     assert r.report["cage_vertices"] == best["vertices"]
     assert r.report["scheme"] == "loop" and r.report["goal"] == 0.0
     assert len(r.control_vertices) > best["vertices"]
-    # A goal the first fit meets ends the tries there.
-    one = cagegen.fit(v, f, cage_sizes=(40, 60), goal=1.0, iterations=3)
+    # A goal the first fit meets ends the tries there (sizes as a numpy array too).
+    one = cagegen.fit(v, f, cage_sizes=np.array([40, 60]), goal=1.0, iterations=3)
     assert [t["vertices"] for t in one.report["cage_tries"]] == [40]
+    assert one.report["cage_tries_stopped"] is None
     for bad, option in (((), "cage_sizes"), ((3,), "cage_sizes"), ("40", "cage_sizes")):
         with pytest.raises(cagegen.OptionError) as e:
             cagegen.fit(v, f, cage_sizes=bad)
@@ -398,6 +399,8 @@ def test_fit_without_a_cage_builds_its_own(sphere):
     assert e.value.option == "goal"
     with pytest.raises(cagegen.MeshError):
         cagegen.fit(v, f, v)
+    with pytest.raises(cagegen.MeshError):
+        cagegen._core.fit(v, f.astype(np.uint32), v, None, 1, 3, 1e-3, 0.3, [40], 1e-2)
 
 
 def test_fit_minimax_reweighting_is_passed_through(sphere):

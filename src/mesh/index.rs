@@ -122,6 +122,14 @@ impl MeshIndex {
         )
     }
 
+    /// Makes what the clearance queries use on first need (the nodes' slabs). Call it before
+    /// the first query from inside a parallel loop: a lazy cell first filled by a parallel
+    /// build inside one can deadlock, when the thread that fills it steals another iteration
+    /// that waits for the same cell.
+    pub(crate) fn prepare_clearance(&self) {
+        self.slabs();
+    }
+
     /// The slab of every node of `bvh` ([`Slab::NONE`] above [`SLAB_ITEMS`] triangles).
     fn slabs(&self) -> &[Slab] {
         self.slabs.get_or_init(|| {
@@ -138,7 +146,9 @@ impl MeshIndex {
         })
     }
 
-    /// The first corner of every entry of `tris`, each point once, with a hierarchy over them:
+    /// The first corner of every entry of `tris`, each point once, with a hierarchy over them
+    /// (built in parallel on first use: ask for it first outside a parallel loop, see
+    /// [`MeshIndex::prepare_clearance`]):
     /// about every mesh vertex, at half the entries of `tris` and in boxes of points, for the
     /// searches that want the mesh's vertices near a face (the joint descent's contacts).
     pub(crate) fn first_corners(&self) -> &Points {
@@ -192,8 +202,8 @@ impl MeshIndex {
     /// A lower bound of the distance from triangle `t` to the mesh, when that distance is at
     /// least `need`; `None` when some mesh face comes closer than `need`. The bound is at most
     /// `need + cap`, and it is loose by design: a subtree whose box is far from `t` compared
-    /// with its own size gives its box distance without being opened (the opening test of
-    /// Barnes and Hut), and a mesh face gives the distance of its box or of its corners to the
+    /// with its own size gives its lower bound (from its box, or its slab, [`Slab`]) without
+    /// being opened (the opening test of Barnes and Hut), and a mesh face gives the distance of its box or of its corners to the
     /// plane of `t` unless those come within `need`. Only faces that come that close get the
     /// exact distance, so a query costs about the logarithm of `cap / need` times the mesh
     /// faces in view instead of every face within `cap`. What is proved is the same: `None`

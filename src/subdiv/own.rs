@@ -17,11 +17,12 @@ use crate::TriMesh;
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
 pub struct OwnCageOptions {
-    /// Cage vertex counts to try, in order (each must be at least 4). Default value:
+    /// Cage vertex counts to try, in order (each at least 4). Default value:
     /// `[700, 1000]` (the paper's 693-vertex setting, then the armadillo's).
     pub vertices: Vec<usize>,
     /// A try whose max-norm error (mesh normalized to `[-1, 1]^3`) is at most this ends the
-    /// tries. Default value: 1e-2 (issue 18's goal for one level).
+    /// tries; zero or more (0 tries every size). Default value: 1e-2 (issue 18's goal for one
+    /// level).
     pub goal: f64,
 }
 
@@ -72,17 +73,25 @@ pub struct OwnCageFit {
     pub fit: FitResult,
     /// The cage it started from.
     pub cage: Cage,
-    /// Every try, in order.
+    /// Every try fitted, in order.
     pub tries: Vec<OwnCageTry>,
+    /// Why the tries stopped before the goal or the last size, when a cage or a fit failed
+    /// after an earlier size was fitted.
+    pub stopped: Option<OwnCageError>,
 }
 
 /// Why [`fit_own_cage`] failed.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum OwnCageError {
-    /// No cage size to try, or the goal is not a number.
-    #[error("{0}")]
-    Options(String),
+    /// An option of [`OwnCageOptions`] is out of range (`option` is its field's name).
+    #[error("{option}: {message}")]
+    Option {
+        /// The field: `vertices` or `goal`.
+        option: &'static str,
+        /// What is wrong with it.
+        message: String,
+    },
     /// A cage could not be built.
     #[error("building a cage of {vertices} vertices: {error}")]
     Cage {
@@ -102,8 +111,11 @@ pub enum OwnCageError {
 }
 
 /// Fits a Loop surface to `mesh` from cages built for it (`cage_opts` with each size of `own`
-/// in turn as its only target), until one fit's max-norm error is at most `own.goal`; returns the
-/// best fit. `progress(size, error)` hears of each try as it ends.
+/// in turn as its only target), until one fit's max-norm error is at most `own.goal`; returns
+/// the best fit. `progress(vertices, error)` hears of each fit as it ends. The options are
+/// checked before any work; when a cage or a fit fails after an earlier size has been fitted,
+/// the tries stop there and the best fit so far is returned with the failure in
+/// [`OwnCageFit::stopped`].
 ///
 /// ```
 /// use cagegen::subdiv::{fit_own_cage, FitOptions, OwnCageOptions};
@@ -125,25 +137,25 @@ pub fn fit_own_cage(
     fit_opts: &FitOptions,
     mut progress: impl FnMut(usize, f64),
 ) -> Result<OwnCageFit, OwnCageError> {
-    if own.vertices.is_empty() {
-        return Err(OwnCageError::Options("no cage size to try".into()));
-    }
-    if own.goal.is_nan() {
-        return Err(OwnCageError::Options("the goal is not a number".into()));
-    }
+    check_own(own)?;
     let mut best: Option<(FitResult, Cage)> = None;
     let mut tries = Vec::new();
     for &vertices in &own.vertices {
-        let mut opts = cage_opts.clone();
-        opts.targets = vec![Target::Vertices(vertices)];
-        let c = cage(mesh, &opts).map_err(|error| OwnCageError::Cage { vertices, error })?;
-        let control = ControlMesh::Triangles {
-            positions: c.mesh.positions.clone(),
-            triangles: c.mesh.triangles.clone(),
+        let (r, c) = match fit_one(mesh, cage_opts, vertices, fit_opts) {
+            Ok(done) => done,
+            Err(e) => match best {
+                Some((fit, cage)) => {
+                    return Ok(OwnCageFit {
+                        fit,
+                        cage,
+                        tries,
+                        stopped: Some(e),
+                    })
+                }
+                None => return Err(e),
+            },
         };
-        let r =
-            fit(mesh, &control, fit_opts).map_err(|error| OwnCageError::Fit { vertices, error })?;
-        progress(vertices, r.max_error);
+        progress(c.mesh.positions.len(), r.max_error);
         tries.push(OwnCageTry {
             vertices: c.mesh.positions.len(),
             max_error: r.max_error,
@@ -152,15 +164,68 @@ pub fn fit_own_cage(
             fit_seconds: r.seconds.total,
         });
         let met = r.max_error <= own.goal;
-        if best.as_ref().is_none_or(|(b, _)| r.max_error < b.max_error) {
+        // A NaN error (which no fit should give) never stays the best.
+        let better = best
+            .as_ref()
+            .is_none_or(|(b, _)| b.max_error.is_nan() || r.max_error < b.max_error);
+        if better {
             best = Some((r, c));
         }
         if met {
             break;
         }
     }
-    let (fit, cage) = best.expect("at least one size was tried");
-    Ok(OwnCageFit { fit, cage, tries })
+    match best {
+        Some((fit, cage)) => Ok(OwnCageFit {
+            fit,
+            cage,
+            tries,
+            stopped: None,
+        }),
+        None => Err(OwnCageError::Option {
+            option: "vertices",
+            message: "no cage size to try".into(),
+        }),
+    }
+}
+
+/// The options' ranges: at least one size, each at least 4; a goal of zero or more.
+fn check_own(own: &OwnCageOptions) -> Result<(), OwnCageError> {
+    let option = |option, message: String| Err(OwnCageError::Option { option, message });
+    if own.vertices.is_empty() {
+        return option("vertices", "no cage size to try".into());
+    }
+    if let Some(&n) = own.vertices.iter().find(|&&n| n < 4) {
+        return option(
+            "vertices",
+            format!("a cage has at least 4 vertices, not {n}"),
+        );
+    }
+    if own.goal.is_nan() || own.goal < 0.0 {
+        return option(
+            "goal",
+            format!("must be zero or positive, not {}", own.goal),
+        );
+    }
+    Ok(())
+}
+
+/// The cage of `vertices` vertices and its fit.
+fn fit_one(
+    mesh: &TriMesh,
+    cage_opts: &CageOptions,
+    vertices: usize,
+    fit_opts: &FitOptions,
+) -> Result<(FitResult, Cage), OwnCageError> {
+    let mut opts = cage_opts.clone();
+    opts.targets = vec![Target::Vertices(vertices)];
+    let c = cage(mesh, &opts).map_err(|error| OwnCageError::Cage { vertices, error })?;
+    let control = ControlMesh::Triangles {
+        positions: c.mesh.positions.clone(),
+        triangles: c.mesh.triangles.clone(),
+    };
+    let r = fit(mesh, &control, fit_opts).map_err(|error| OwnCageError::Fit { vertices, error })?;
+    Ok((r, c))
 }
 
 #[cfg(test)]
@@ -197,12 +262,45 @@ mod tests {
         assert_eq!(r.cage.mesh.positions.len(), 20);
         assert_eq!(heard, [(20, r.fit.max_error)]);
         assert!(r.fit.max_error <= 1.0);
-        for own in [
-            OwnCageOptions::default().with_vertices(&[]),
-            OwnCageOptions::default().with_goal(f64::NAN),
-        ] {
-            let e = fit_own_cage(&mesh, &cage_opts, &own, &fit_opts, |_, _| {});
-            assert!(matches!(e, Err(OwnCageError::Options(_))), "{e:?}");
-        }
+        assert_eq!(r.stopped, None);
+        let bad = |own: OwnCageOptions| {
+            let e = fit_own_cage(&mesh, &cage_opts, &own, &fit_opts, |_, _| {
+                panic!("no work before the options are checked")
+            });
+            match e {
+                Err(OwnCageError::Option { option, .. }) => option,
+                e => panic!("{e:?}"),
+            }
+        };
+        let own = OwnCageOptions::default();
+        assert_eq!(bad(own.clone().with_vertices(&[])), "vertices");
+        assert_eq!(bad(own.clone().with_vertices(&[20, 3])), "vertices");
+        assert_eq!(bad(own.clone().with_goal(f64::NAN)), "goal");
+        assert_eq!(bad(own.with_goal(-1e-3)), "goal");
+    }
+
+    /// A size that cannot be reached after one that was fitted stops the tries and keeps the
+    /// fit so far, saying why.
+    #[test]
+    fn a_later_failure_keeps_the_fit_so_far() {
+        let mesh = tetrahedron();
+        let own = OwnCageOptions::default()
+            .with_vertices(&[20, 5])
+            .with_goal(0.0);
+        let opts = (CageOptions::default(), FitOptions::default());
+        let r = fit_own_cage(&mesh, &opts.0, &own, &opts.1, |_, _| {}).unwrap();
+        assert_eq!(r.tries.len(), 1);
+        assert_eq!(r.cage.mesh.positions.len(), 20);
+        assert!(
+            matches!(r.stopped, Some(OwnCageError::Cage { vertices: 5, .. })),
+            "{:?}",
+            r.stopped
+        );
+        let first = OwnCageOptions::default().with_vertices(&[5, 20]);
+        let e = fit_own_cage(&mesh, &opts.0, &first, &opts.1, |_, _| {});
+        assert!(
+            matches!(e, Err(OwnCageError::Cage { vertices: 5, .. })),
+            "{e:?}"
+        );
     }
 }
