@@ -497,6 +497,8 @@ class Fit:
         surface_vertices, surface_faces: the fitted limit surface, triangulated.
         report: scheme, scale, ``max_error`` and ``rms_error`` (mesh normalized to
             [-1, 1]^3), per-iteration errors and seconds.
+        cage_vertices, cage_faces: the cage the fit built and started from, when it was given
+            none (else None).
     """
 
     control_vertices: np.ndarray
@@ -504,6 +506,8 @@ class Fit:
     surface_vertices: np.ndarray
     surface_faces: np.ndarray
     report: dict[str, Any] = field(repr=False)
+    cage_vertices: np.ndarray | None = field(default=None, repr=False)
+    cage_faces: np.ndarray | None = field(default=None, repr=False)
 
 
 def fit(
@@ -528,8 +532,8 @@ def fit(
 
     Without a cage, cages of the mesh's genus are built at each of ``cage_sizes`` vertices in
     turn until a fit's max-norm error (mesh normalized to [-1, 1]^3) is at most ``goal``; the
-    best fit is returned, its report listing the tries (``cage_tries``) and the cage's size
-    (``cage_vertices``)."""
+    best fit is returned with its cage (``Fit.cage_vertices``, ``Fit.cage_faces``), its report
+    listing the tries (``cage_tries``) and the cage's size (``cage_vertices``)."""
     m = _mesh(vertices, faces)
     if (cage_vertices is None) != (cage_faces is None):
         raise MeshError("cage_vertices and cage_faces: give both or neither")
@@ -555,7 +559,8 @@ def fit(
         raise _option_error("minimax", f"must be at least 0 and below 1, got {minimax}")
     levels_, its = _int("levels", levels, 0), _int("iterations", iterations, 1)
     out = _core.fit(*m, cv, cf, levels_, its, s, mm, sizes, g)
-    return Fit(*out[:4], report=json.loads(out[4]))
+    cage = out[5] or (None, None)
+    return Fit(*out[:4], report=json.loads(out[4]), cage_vertices=cage[0], cage_faces=cage[1])
 
 
 def render(

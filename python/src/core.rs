@@ -351,6 +351,8 @@ pub struct FitOut {
     pub surface_positions: Vec<[f64; 3]>,
     pub surface_triangles: Vec<[u32; 3]>,
     pub report_json: String,
+    /// The cage built for the fit, when it built one.
+    pub cage: Option<Mesh>,
 }
 
 /// The options of a fit (`levels`, `iterations`, `[smoothness, minimax]`).
@@ -385,7 +387,7 @@ pub fn fit(
     };
     let opts = fit_options(levels, iterations, weights);
     let r = subdiv::fit(&tri(mesh), &control, &opts).map_err(subdiv_failure)?;
-    fit_out(r, &opts, serde_json::json!({}))
+    fit_out(r, &opts, serde_json::json!({}), None)
 }
 
 /// `subdiv::fit_own_cage`: cages of the mesh's genus at each of `sizes` in turn, until a fit's
@@ -428,11 +430,18 @@ pub fn fit_own_cage(
         "cage_tries_stopped": r.stopped.map(|e| e.to_string()),
         "goal": goal,
     });
-    fit_out(r.fit, &opts, extra)
+    let cage = (r.cage.mesh.positions, r.cage.mesh.triangles);
+    fit_out(r.fit, &opts, extra, Some(cage))
 }
 
-/// A fit as the Python side takes it, its report with `extra`'s entries too.
-fn fit_out(r: subdiv::FitResult, opts: &FitOptions, extra: serde_json::Value) -> Result<FitOut> {
+/// A fit as the Python side takes it, its report with `extra`'s entries too, and the cage it
+/// built, if any.
+fn fit_out(
+    r: subdiv::FitResult,
+    opts: &FitOptions,
+    extra: serde_json::Value,
+    cage: Option<Mesh>,
+) -> Result<FitOut> {
     let scheme = match r.control.scheme() {
         subdiv::Scheme::Loop => "loop",
         subdiv::Scheme::CatmullClark => "catmull-clark",
@@ -465,6 +474,7 @@ fn fit_out(r: subdiv::FitResult, opts: &FitOptions, extra: serde_json::Value) ->
         surface_positions: r.surface.positions,
         surface_triangles: r.surface.triangles,
         report_json: report.to_string(),
+        cage,
     })
 }
 

@@ -115,6 +115,17 @@ fn faces<const N: usize>(a: &PyReadonlyArray2<'_, u32>) -> PyResult<Vec<[u32; N]
         .collect())
 }
 
+/// Triangles or quads, whichever the face array's columns say (4: quads).
+type TrisOrQuads = (Option<Vec<[u32; 3]>>, Option<Vec<[u32; 4]>>);
+
+fn tris_or_quads(f: &PyReadonlyArray2<'_, u32>) -> PyResult<TrisOrQuads> {
+    Ok(if f.shape()[1] == 4 {
+        (None, Some(faces::<4>(f)?))
+    } else {
+        (Some(faces::<3>(f)?), None)
+    })
+}
+
 fn mesh(v: &PyReadonlyArray2<'_, f64>, f: &PyReadonlyArray2<'_, u32>) -> PyResult<Mesh> {
     Ok((points(v)?, faces::<3>(f)?))
 }
@@ -306,10 +317,11 @@ type FitResult<'py> = (
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<i64>>,
     String,
+    Option<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>)>,
 );
 
 /// Fits a subdivision surface: (control vertices, control faces, surface vertices, surface
-/// faces, report JSON). Cage faces with 4 columns make it Catmull-Clark; without a cage, cages
+/// faces, report JSON, the cage it built or None). Cage faces with 4 columns make it Catmull-Clark; without a cage, cages
 /// of `cage_sizes` vertices are built in turn until a fit's max-norm error is at most `goal`.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
@@ -331,11 +343,7 @@ fn fit<'py>(
     let r = match (cage_vertices, cage_faces) {
         (Some(cage_vertices), Some(cage_faces)) => {
             let cv = points(&cage_vertices)?;
-            let (tris, quads) = if cage_faces.shape()[1] == 4 {
-                (None, Some(faces::<4>(&cage_faces)?))
-            } else {
-                (Some(faces::<3>(&cage_faces)?), None)
-            };
+            let (tris, quads) = tris_or_quads(&cage_faces)?;
             run(py, move || {
                 core::fit(m, cv, tris, quads, levels, iterations, weights)
             })?
@@ -365,6 +373,7 @@ fn fit<'py>(
         f64_array(py, r.surface_positions),
         index_array(py, &r.surface_triangles),
         r.report_json,
+        r.cage.map(|(p, t)| (f64_array(py, p), index_array(py, &t))),
     ))
 }
 
@@ -410,11 +419,7 @@ fn write_mesh(
     faces_: PyReadonlyArray2<'_, u32>,
 ) -> PyResult<()> {
     let v = points(&vertices)?;
-    let (tris, quads) = if faces_.shape()[1] == 4 {
-        (None, Some(faces::<4>(&faces_)?))
-    } else {
-        (Some(faces::<3>(&faces_)?), None)
-    };
+    let (tris, quads) = tris_or_quads(&faces_)?;
     run(py, move || {
         core::write_mesh(&path, &v, tris.as_deref(), quads.as_deref())
     })

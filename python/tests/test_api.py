@@ -357,6 +357,7 @@ def test_fit_loop_and_catmull_clark(sphere):
     for faces, scheme, k in ((c.faces, "loop", 3), (c.quads, "catmull-clark", 4)):
         r = cagegen.fit(v, f, c.vertices, faces, levels=1, iterations=3)
         assert r.report["scheme"] == scheme
+        assert r.cage_vertices is None and r.cage_faces is None
         assert r.control_faces.shape[1] == k
         assert len(r.control_vertices) > len(c.vertices)
         assert r.surface_vertices.shape[1] == 3 and r.surface_faces.shape[1] == 3
@@ -386,6 +387,9 @@ def test_fit_without_a_cage_builds_its_own(sphere):
     assert r.report["cage_vertices"] == best["vertices"]
     assert r.report["scheme"] == "loop" and r.report["goal"] == 0.0
     assert len(r.control_vertices) > best["vertices"]
+    # The kept cage comes back, valid around the mesh and of the size reported.
+    assert r.cage_vertices.shape == (best["vertices"], 3) and r.cage_faces.shape[1] == 3
+    assert cagegen.check(v, f, r.cage_vertices, r.cage_faces)["valid"]
     # A goal the first fit meets ends the tries there (sizes as a numpy array too).
     one = cagegen.fit(v, f, cage_sizes=np.array([40, 60]), goal=1.0, iterations=3)
     assert [t["vertices"] for t in one.report["cage_tries"]] == [40]
