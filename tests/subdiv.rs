@@ -889,7 +889,11 @@ fn the_armadillo_fits_under_a_hundredth_from_its_own_cages() {
     // 1.28e-2 from 700 vertices, 9.71e-3 from 1000).
     let (last, before) = r.tries.split_last().unwrap();
     assert!(last.max_error <= own.goal, "{:?}", r.tries);
-    assert!(before.iter().all(|t| t.max_error > own.goal), "{:?}", r.tries);
+    assert!(
+        before.iter().all(|t| t.max_error > own.goal),
+        "{:?}",
+        r.tries
+    );
     assert_eq!(r.fit.max_error, last.max_error);
     assert_eq!(r.cage.mesh.positions.len(), last.vertices);
     assert_eq!(r.stopped, None);

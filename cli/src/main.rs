@@ -1002,6 +1002,11 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
             a.smoothness
         )));
     }
+    if a.cage.is_none() && a.scheme == "catmull-clark" {
+        return Err(bad_input(anyhow!(
+            "--scheme catmull-clark needs a quad cage: the cages fit builds are triangles (give --cage with one from `cagegen cage --quads`)"
+        )));
+    }
     if a.goal.is_nan() || a.goal < 0.0 {
         return Err(bad_input(anyhow!(
             "--goal {} must be zero or positive",

@@ -276,7 +276,7 @@ fn without_a_cage_fit_builds_one_of_the_meshs_genus_and_warns_about_a_wrong_one(
 }
 
 #[test]
-fn a_goal_below_zero_or_a_size_below_four_is_refused_before_any_work() {
+fn bad_options_of_the_built_cage_are_refused_before_any_work() {
     let d = scratch("goal");
     let elk = elk();
     let o = run(&[
@@ -301,7 +301,26 @@ fn a_goal_below_zero_or_a_size_below_four_is_refused_before_any_work() {
     ]);
     let t = text(&o);
     assert_eq!(o.status.code(), Some(2), "{t}");
-    assert!(t.contains("--cage-vertices: a cage has at least 4 vertices, not 3"), "{t}");
+    assert!(
+        t.contains("--cage-vertices: a cage has at least 4 vertices, not 3"),
+        "{t}"
+    );
     assert!(!t.contains("max error"), "{t}");
+    assert!(!d.join("fitted.obj").exists());
+    // Catmull-Clark needs quads, which the cages built here are not: said, not fitted as Loop.
+    let o = run(&[
+        "fit",
+        elk.to_str().unwrap(),
+        "--scheme",
+        "catmull-clark",
+        "-o",
+        d.join("fitted.obj").to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{t}");
+    assert!(
+        t.contains("--scheme catmull-clark needs a quad cage"),
+        "{t}"
+    );
     assert!(!d.join("fitted.obj").exists());
 }
