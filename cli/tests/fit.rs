@@ -278,49 +278,27 @@ fn without_a_cage_fit_builds_one_of_the_meshs_genus_and_warns_about_a_wrong_one(
 #[test]
 fn bad_options_of_the_built_cage_are_refused_before_any_work() {
     let d = scratch("goal");
-    let elk = elk();
-    let o = run(&[
-        "fit",
-        elk.to_str().unwrap(),
-        "--goal=-1",
-        "-o",
-        d.join("fitted.obj").to_str().unwrap(),
-    ]);
-    let t = text(&o);
-    assert_eq!(o.status.code(), Some(2), "{t}");
-    assert!(t.contains("--goal -1 must be zero or positive"), "{t}");
-    assert!(!d.join("fitted.obj").exists());
-    // A size below 4 is refused before any cage is built, naming the option.
-    let o = run(&[
-        "fit",
-        elk.to_str().unwrap(),
-        "--cage-vertices",
-        "700,3",
-        "-o",
-        d.join("fitted.obj").to_str().unwrap(),
-    ]);
-    let t = text(&o);
-    assert_eq!(o.status.code(), Some(2), "{t}");
-    assert!(
-        t.contains("--cage-vertices: a cage has at least 4 vertices, not 3"),
-        "{t}"
+    let (elk, out) = (elk(), d.join("fitted.obj"));
+    // Each refused with exit code 2 and a message naming the option, before any cage is built
+    // (no fit is reported) and with nothing written.
+    let refused = |options: &[&str], says: &str| {
+        let mut args = vec!["fit", elk.to_str().unwrap(), "-o", out.to_str().unwrap()];
+        args.extend_from_slice(options);
+        let o = run(&args);
+        let t = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{t}");
+        assert!(t.contains(says), "{t}");
+        assert!(!t.contains("max error"), "{t}");
+        assert!(!out.exists());
+    };
+    refused(&["--goal=-1"], "--goal -1 must be zero or positive");
+    refused(
+        &["--cage-vertices", "700,3"],
+        "--cage-vertices: a cage has at least 4 vertices, not 3",
     );
-    assert!(!t.contains("max error"), "{t}");
-    assert!(!d.join("fitted.obj").exists());
     // Catmull-Clark needs quads, which the cages built here are not: said, not fitted as Loop.
-    let o = run(&[
-        "fit",
-        elk.to_str().unwrap(),
-        "--scheme",
-        "catmull-clark",
-        "-o",
-        d.join("fitted.obj").to_str().unwrap(),
-    ]);
-    let t = text(&o);
-    assert_eq!(o.status.code(), Some(2), "{t}");
-    assert!(
-        t.contains("--scheme catmull-clark needs a quad cage"),
-        "{t}"
+    refused(
+        &["--scheme", "catmull-clark"],
+        "--scheme catmull-clark needs a quad cage",
     );
-    assert!(!d.join("fitted.obj").exists());
 }
