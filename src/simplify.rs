@@ -304,13 +304,13 @@ struct State<'a> {
 }
 
 /// Simplifies the cage (`positions`, `triangles`) to each of `targets` (vertex counts, in any
-/// order: the largest is reached first), calling `at_target(target, positions, triangles)` with a compact copy of
-/// the valid cage each time one is reached. `margin` is the smallest gap to keep (absolute).
-/// `keep_going(vertices)` is asked every few dozen collapses and between the steps at a target;
-/// when it answers false the simplification ends with [`SimplifyError::Cancelled`]. The index
-/// does not tell whether the mesh is closed, so the refinement here keeps the cage of the least
-/// farthest distance; the pipeline, which knows, weighs it against the volume (see the module
-/// documentation).
+/// order: the largest is reached first), calling `at_target(target, positions, triangles)`
+/// with a compact copy of the valid cage each time one is reached. `margin` is the smallest
+/// gap to keep (absolute). `keep_going(vertices)` is asked every few dozen collapses and
+/// between the steps at a target; when it answers false the simplification ends with
+/// [`SimplifyError::Cancelled`]. The index does not tell whether the mesh is closed, so the
+/// refinement here keeps the cage of the least farthest distance; the pipeline, which knows,
+/// weighs it against the volume (see the module documentation).
 pub fn simplify(
     positions: &[DVec3],
     triangles: &[[u32; 3]],

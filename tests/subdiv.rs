@@ -900,6 +900,38 @@ fn the_armadillo_fits_under_a_hundredth_from_its_own_cages() {
     check_fit("armadillo.obj from its own cages", &mesh, &r.fit);
 }
 
+/// Issue 18's goal on every closed one-part shared mesh (by the manifest's facts: watertight,
+/// manifold, one component; all but the open scans and the 26 bones): one Loop level from the
+/// cages `fit_own_cage` builds with its defaults is at most 1e-2 (measured 8.05e-4 to
+/// 9.71e-3, session 19; the fits that can miss it are in BENCHMARKS.md).
+#[test]
+#[ignore = "about 3 minutes; run with --ignored"]
+fn every_closed_one_part_shared_mesh_fits_under_a_hundredth() {
+    use cagegen::subdiv::{fit_own_cage, OwnCageOptions};
+    let Some(dir) = common::shared_meshes() else {
+        println!("skipped: the shared meshes are not here");
+        return;
+    };
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    let closed: Vec<&str> = manifest["meshes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|m| m["watertight"] == true && m["manifold"] == true && m["components"] == 1)
+        .map(|m| m["file"].as_str().unwrap())
+        .collect();
+    assert!(closed.len() >= 10, "{closed:?}");
+    let own = OwnCageOptions::default();
+    for file in closed {
+        let mesh = cagegen::io::read_mesh(&dir.join(file)).unwrap();
+        let (cage_opts, fit_opts) = (CageOptions::default(), FitOptions::default());
+        let r = fit_own_cage(&mesh, &cage_opts, &own, &fit_opts, |_, _| {}).unwrap();
+        println!("{file}: {:.3e} from {:?}", r.fit.max_error, r.tries);
+        assert!(r.fit.max_error <= own.goal, "{file}: {:?}", r.tries);
+    }
+}
+
 #[test]
 fn fits_fandisk_with_catmull_clark() {
     // Measured: 4.4e-3 after one level (least squares alone: 7.6e-3).

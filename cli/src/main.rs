@@ -1056,10 +1056,7 @@ fn run_fit(a: &FitArgs) -> Result<u8, Failure> {
             (own.fit, n, extra)
         }
     };
-    let scheme = match r.control.scheme() {
-        subdiv::Scheme::Loop => "loop",
-        subdiv::Scheme::CatmullClark => "catmull-clark",
-    };
+    let scheme = r.control.scheme().name();
     write_fit(a, &r, scheme, cage_vertices, own)?;
     if !a.quiet {
         println!(

@@ -442,10 +442,7 @@ fn fit_out(
     extra: serde_json::Value,
     cage: Option<Mesh>,
 ) -> Result<FitOut> {
-    let scheme = match r.control.scheme() {
-        subdiv::Scheme::Loop => "loop",
-        subdiv::Scheme::CatmullClark => "catmull-clark",
-    };
+    let scheme = r.control.scheme().name();
     let mut report = serde_json::json!({
         "scheme": scheme,
         "levels": opts.levels,

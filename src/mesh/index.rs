@@ -84,15 +84,20 @@ impl Slab {
     }
 
     /// A lower bound of the distance from `t` to anything in the slab (at most zero when `t`
-    /// reaches into it).
+    /// reaches into it), `eps` being [`Slab::rounding`] of `t`.
     #[inline]
-    fn gap(&self, t: &Tri) -> f64 {
+    fn gap(&self, t: &Tri, eps: f64) -> f64 {
         let [a, b, c] = t.map(|x| self.normal.dot(x));
-        let eps = 1e-12
+        (a.min(b).min(c) - self.hi).max(self.lo - a.max(b).max(c)) - eps
+    }
+
+    /// More than the rounding of the projections of `t`'s corners onto a unit normal: once
+    /// per query, not per node.
+    fn rounding(t: &Tri) -> f64 {
+        1e-12
             * t.map(|x| x.abs().max_element())
                 .into_iter()
-                .fold(0.0, f64::max);
-        (a.min(b).min(c) - self.hi).max(self.lo - a.max(b).max(c)) - eps
+                .fold(0.0, f64::max)
     }
 }
 
@@ -203,11 +208,12 @@ impl MeshIndex {
     /// least `need`; `None` when some mesh face comes closer than `need`. The bound is at most
     /// `need + cap`, and it is loose by design: a subtree whose box is far from `t` compared
     /// with its own size gives its lower bound (from its box, or its slab, [`Slab`]) without
-    /// being opened (the opening test of Barnes and Hut), and a mesh face gives the distance of its box or of its corners to the
-    /// plane of `t` unless those come within `need`. Only faces that come that close get the
-    /// exact distance, so a query costs about the logarithm of `cap / need` times the mesh
-    /// faces in view instead of every face within `cap`. What is proved is the same: `None`
-    /// only on an exact distance below `need`, otherwise every mesh face at least the bound away.
+    /// being opened (the opening test of Barnes and Hut), and a mesh face gives the distance of
+    /// its box or of its corners to the plane of `t` unless those come within `need`. Only
+    /// faces that come that close get the exact distance, so a query costs about the logarithm
+    /// of `cap / need` times the mesh faces in view instead of every face within `cap`. What is
+    /// proved is the same: `None` only on an exact distance below `need`, otherwise every mesh
+    /// face at least the bound away.
     pub(crate) fn clearance(&self, t: &Tri, need: f64, cap: f64) -> Option<f64> {
         self.clearance_with_witness(t, need, cap, &mut None)
     }
@@ -253,14 +259,14 @@ impl MeshIndex {
         }
         let b = tri_aabb(t);
         let plane = Plane::of(t);
-        let slabs = self.slabs();
+        let (slabs, eps) = (self.slabs(), Slab::rounding(t));
         // Distance from a node's box to the plane of `t`, the box-box distance and the gap
         // between `t` and the node's slab each bound the distance from `t` to anything in the
         // node from below.
         let lower = |k: usize| -> f64 {
             let bx = self.bvh.node_box(k);
             let boxes = box_box_distance2(&b, bx).sqrt().max(plane.box_gap(bx));
-            boxes.max(slabs[k].gap(t))
+            boxes.max(slabs[k].gap(t, eps))
         };
         let mut bound = need + cap;
         let mut nearest = f64::INFINITY;

@@ -152,6 +152,16 @@ pub enum Scheme {
     CatmullClark,
 }
 
+impl Scheme {
+    /// The scheme's name in reports and on the command line: `loop` or `catmull-clark`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::Loop => "loop",
+            Scheme::CatmullClark => "catmull-clark",
+        }
+    }
+}
+
 /// A control mesh: positions and faces, all triangles (Loop) or all quads (Catmull-Clark). Faces
 /// list vertex indices counter-clockwise seen from outside.
 #[derive(Clone, Debug, PartialEq)]

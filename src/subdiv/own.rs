@@ -217,8 +217,7 @@ fn fit_one(
     vertices: usize,
     fit_opts: &FitOptions,
 ) -> Result<(FitResult, Cage), OwnCageError> {
-    let mut opts = cage_opts.clone();
-    opts.targets = vec![Target::Vertices(vertices)];
+    let opts = cage_opts.clone().with_targets([Target::Vertices(vertices)]);
     let c = cage(mesh, &opts).map_err(|error| OwnCageError::Cage { vertices, error })?;
     let control = ControlMesh::Triangles {
         positions: c.mesh.positions.clone(),
