@@ -249,14 +249,8 @@ fn every_shared_mesh_meets_1000_250_and_100_vertices() {
     let Some(dir) = common::shared_meshes() else {
         return;
     };
-    let manifest: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
-    let files: Vec<&str> = manifest["meshes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|m| m["file"].as_str().unwrap())
-        .collect();
+    let meshes = common::manifest_meshes(&dir);
+    let files: Vec<&str> = meshes.iter().map(|m| m["file"].as_str().unwrap()).collect();
     assert_eq!(files.len(), 14);
     let targets = [1000, 250, 100];
     for file in files {

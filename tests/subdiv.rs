@@ -912,11 +912,8 @@ fn every_closed_one_part_shared_mesh_fits_under_a_hundredth() {
         println!("skipped: the shared meshes are not here");
         return;
     };
-    let manifest: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
-    let closed: Vec<&str> = manifest["meshes"]
-        .as_array()
-        .unwrap()
+    let meshes = common::manifest_meshes(&dir);
+    let closed: Vec<&str> = meshes
         .iter()
         .filter(|m| m["watertight"] == true && m["manifold"] == true && m["components"] == 1)
         .map(|m| m["file"].as_str().unwrap())

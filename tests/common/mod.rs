@@ -115,6 +115,14 @@ pub fn shared_meshes() -> Option<PathBuf> {
     }
 }
 
+/// The manifest's entries of the shared meshes in `dir` (each mesh's facts: `file`, `genus`,
+/// `components`, `watertight`, ...); empty when the manifest cannot be read.
+pub fn manifest_meshes(dir: &std::path::Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(dir.join("manifest.json")).unwrap_or_default();
+    let manifest: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+    manifest["meshes"].as_array().cloned().unwrap_or_default()
+}
+
 /// Icosphere: icosahedron with `levels` midpoint subdivisions, vertices on the sphere of
 /// `radius` around `center`, outward. Its faces lie inside the sphere, at least
 /// `radius * cos(largest vertex-to-face-centre angle)` from the centre.
